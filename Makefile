@@ -1,0 +1,38 @@
+# treespec: `make demo` and `make test` work on a fresh clone; both create
+# .venv and install the project into it first.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: install demo test test-slow lint schema bench clean
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -c constraints.txt -e '.[dev,plot,learn]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/treespec demo examples/panda_reach.yaml
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow
+
+lint: $(STAMP)
+	$(BIN)/ruff check treespec tests benchmarks
+	$(BIN)/mypy treespec
+
+schema: $(STAMP)
+	$(BIN)/treespec schema > schemas/treespec.schema.json
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_compile.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,0 +1,31 @@
+"""Integrate qd = pi(q) from one or many initial states.
+
+``rollout`` uses the batched policy, so many starts cost one call per step.
+Methods: ``euler`` (q += dt pi(q)) and ``rk4`` (classical Runge-Kutta).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rollout(policy, q0, duration: float, dt: float, method: str = "rk4", **params) -> np.ndarray:
+    """Trajectories of shape (steps + 1, N, dof) for q0 of shape (N, dof) or (dof,)."""
+    q = np.atleast_2d(np.asarray(q0, dtype=float)).copy()
+    steps = int(round(duration / dt))
+    out = np.empty((steps + 1, *q.shape))
+    out[0] = q
+    f = (lambda x: policy.batch(x, **params))
+    for k in range(steps):
+        if method == "euler":
+            q = q + dt * f(q)
+        elif method == "rk4":
+            k1 = f(q)
+            k2 = f(q + 0.5 * dt * k1)
+            k3 = f(q + 0.5 * dt * k2)
+            k4 = f(q + dt * k3)
+            q = q + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        else:
+            raise ValueError(f"unknown integration method '{method}'; known: euler, rk4")
+        out[k + 1] = q
+    return out if np.ndim(q0) == 2 else out[:, 0]

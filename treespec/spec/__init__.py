@@ -1,0 +1,84 @@
+"""The spec: YAML text -> validated :class:`Spec` with its :class:`SourceMap`."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from ..errors import Issue, SpecError
+from .models import SPEC_VERSION, Spec
+from .source import SourceMap, dotted, load_yaml, read_yaml
+
+__all__ = [
+    "LoadedSpec", "SourceMap", "Spec", "dotted", "load_spec", "load_spec_text", "parse_spec",
+    "schema_json",
+]
+
+
+@dataclass(frozen=True)
+class LoadedSpec:
+    """A validated spec, where it came from, and a hash of its content."""
+
+    spec: Spec
+    source: SourceMap
+    base_dir: Path
+    sha256: str
+
+
+def _pydantic_issues(exc: ValidationError, smap: SourceMap) -> list[Issue]:
+    issues = []
+    for err in exc.errors(include_url=False):
+        path = smap.resolve(err["loc"])
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = f"unknown field '{err['loc'][-1]}'"
+            path = (*path, err["loc"][-1]) if err["loc"][-1] not in path[-1:] else path
+        elif err["type"] == "missing":
+            msg = f"missing required field '{err['loc'][-1]}'"
+        issues.append(smap.issue(path, msg))
+    # one issue per location and message, in file order
+    unique = {(i.location.line, i.location.column, i.path, i.message): i for i in issues}
+    return [unique[k] for k in sorted(unique)]
+
+
+def parse_spec(data: Any, smap: SourceMap, base_dir: Path, text: str = "") -> LoadedSpec:
+    """Validate YAML data against the models; raise :class:`SpecError` with locations."""
+    if not isinstance(data, dict):
+        raise SpecError(smap.issue((), "a spec is a mapping with 'treespec', 'name', 'robot', ..."))
+    version = data.get("treespec")
+    if version is None:
+        raise SpecError(smap.issue((), "missing 'treespec: 1' (the format version)"))
+    if version != SPEC_VERSION or isinstance(version, bool):
+        raise SpecError(smap.issue(("treespec",), f"unknown format version {version!r}; "
+                                   f"this treespec reads version {SPEC_VERSION}"))
+    try:
+        spec = Spec.model_validate(data)
+    except ValidationError as exc:
+        raise SpecError(_pydantic_issues(exc, smap)) from None
+    digest = hashlib.sha256((text or json.dumps(data, sort_keys=True)).encode()).hexdigest()
+    return LoadedSpec(spec, smap, base_dir, digest)
+
+
+def load_spec(path: str | Path) -> LoadedSpec:
+    """Read and validate one spec file."""
+    path = Path(path)
+    data, smap = read_yaml(path)
+    return parse_spec(data, smap, path.resolve().parent, path.read_text(encoding="utf-8"))
+
+
+def load_spec_text(text: str, file: str = "<string>", base_dir: str | Path = ".") -> LoadedSpec:
+    data, smap = load_yaml(text, file)
+    return parse_spec(data, smap, Path(base_dir).resolve(), text)
+
+
+def schema_json() -> str:
+    """The JSON schema of the format, as written to schemas/treespec.schema.json."""
+    schema = Spec.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["$id"] = "https://treespec.dev/schemas/treespec.schema.json"
+    return json.dumps(schema, indent=2, sort_keys=True) + "\n"

@@ -1,0 +1,202 @@
+"""Pydantic models of the treespec YAML format, version 1.
+
+These models check the shape of a spec (fields, types, simple ranges); the
+semantic pass in :mod:`treespec.tree` checks names, dimensions and the tree
+structure. Values that may be runtime parameters accept ``"$name"``.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints
+
+SPEC_VERSION = 1
+
+ParamRef = Annotated[str, StringConstraints(pattern=r"^\$[A-Za-z_][A-Za-z0-9_]*$")]
+Name = Annotated[str, StringConstraints(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
+Vector = list[float]
+VectorOrRef = Vector | ParamRef
+ScalarOrRef = float | ParamRef
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --------------------------------------------------------------------- robot
+class UrdfRobotSpec(Model):
+    """A fixed-base robot from a URDF file or an example-robot-data name."""
+
+    urdf: str = Field(description="path relative to the spec file, or a robot name such as 'panda'")
+    joints: list[str] | None = Field(None, description="active joints, in order; default: all movable")
+    locked: dict[str, float] = Field(default_factory=dict, description="locked joints and values")
+
+
+class PointRobotSpec(Model):
+    """An abstract point system: q in R^dof, no URDF (tests, 2-D learning)."""
+
+    dof: Annotated[int, Field(ge=1, le=1000)]
+    lower: Vector | None = Field(None, description="optional lower limits, one per dof")
+    upper: Vector | None = Field(None, description="optional upper limits, one per dof")
+
+
+RobotSpec = UrdfRobotSpec | PointRobotSpec
+
+
+class RootSpec(Model):
+    regularization: NonNegative = Field(0.02, description="eps_r in (M_r + eps_r I)^-1 p_r")
+
+
+# ---------------------------------------------------------------- edge maps
+class FramePointMap(Model):
+    """A point fixed in a URDF frame, in world coordinates (R^3)."""
+
+    type: Literal["frame_point"]
+    frame: str
+    offset: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+
+
+class FrameAxisMap(Model):
+    """A unit axis of a frame, in world coordinates (R^3)."""
+
+    type: Literal["frame_axis"]
+    frame: str
+    axis: Literal["x", "y", "z"] = "z"
+
+
+class FrameRotationMap(Model):
+    """The nine entries of a frame's rotation matrix, row-major (R^9)."""
+
+    type: Literal["frame_rotation"]
+    frame: str
+
+
+class SphereDistanceMap(Model):
+    """Distance from the parent's point to a sphere's surface (R^1)."""
+
+    type: Literal["sphere_distance"]
+    center: VectorOrRef
+    radius: ScalarOrRef = 0.0
+
+
+class PlaneDistanceMap(Model):
+    """Signed distance from the parent's point to a plane, positive on the normal's side."""
+
+    type: Literal["plane_distance"]
+    normal: VectorOrRef
+    point: VectorOrRef | None = None
+    offset: ScalarOrRef = 0.0
+
+
+class JointsMap(Model):
+    """A subset of the parent's coordinates, by joint name (from root) or index."""
+
+    type: Literal["joints"]
+    joints: list[str | int] = Field(min_length=1)
+
+
+class AffineMap(Model):
+    """y = A x + b."""
+
+    type: Literal["affine"]
+    A: list[Vector] = Field(min_length=1)
+    b: Vector | None = None
+
+
+class ExpressionMap(Model):
+    """One math expression per output, in ``x`` (the parent's coordinates) and parameters."""
+
+    type: Literal["expression"]
+    expr: list[str] = Field(min_length=1)
+
+
+MapSpec = Annotated[
+    FramePointMap | FrameAxisMap | FrameRotationMap | SphereDistanceMap | PlaneDistanceMap
+    | JointsMap | AffineMap | ExpressionMap,
+    Field(discriminator="type"),
+]
+
+
+class NodeSpec(Model):
+    parent: str
+    map: MapSpec
+
+
+# ------------------------------------------------------------------- leaves
+class ConstantMetric(Model):
+    type: Literal["constant"]
+    value: Positive
+
+
+class DistanceMetric(Model):
+    """Isotropic metric that blends from ``near`` at the goal to ``far`` away from it."""
+
+    type: Literal["distance"]
+    near: Positive
+    far: Positive
+    length: Positive = 0.2
+
+
+MetricSpec = Annotated[ConstantMetric | DistanceMetric, Field(discriminator="type")]
+
+
+class AttractorLeaf(Model):
+    type: Literal["attractor"]
+    node: str
+    goal: VectorOrRef
+    gain: Positive = 1.0
+    max_speed: Positive = 0.5
+    metric: Positive | MetricSpec = 10.0
+
+
+class ObstacleLeaf(Model):
+    type: Literal["obstacle"]
+    node: str
+    gain: Positive = 1.0e-3
+    cutoff: Positive = 0.1
+    metric: Positive = 10.0
+
+
+class JointLimitsLeaf(Model):
+    type: Literal["joint_limits"]
+    node: str = "root"
+    gain: Positive = 1.0e-3
+    margin: NonNegative = 0.0
+    cutoff: Positive = 0.3
+    metric: Positive = 10.0
+
+
+class PostureLeaf(Model):
+    type: Literal["posture"]
+    node: str = "root"
+    rest: VectorOrRef | None = None
+    gain: Positive = 1.0
+    metric: Positive = 0.1
+
+
+class RegularizerLeaf(Model):
+    type: Literal["regularizer"]
+    node: str
+    metric: Positive = 0.1
+
+
+LeafSpec = Annotated[
+    AttractorLeaf | ObstacleLeaf | JointLimitsLeaf | PostureLeaf | RegularizerLeaf,
+    Field(discriminator="type"),
+]
+
+
+# --------------------------------------------------------------------- spec
+class Spec(Model):
+    """A whole treespec file."""
+
+    treespec: int = Field(description="format version; this treespec reads version 1")
+    name: Name
+    robot: RobotSpec
+    parameters: dict[Name, float | Vector] = Field(default_factory=dict)
+    root: RootSpec = RootSpec()
+    nodes: dict[Name, NodeSpec] = Field(default_factory=dict)
+    leaves: dict[Name, LeafSpec] = Field(min_length=1)

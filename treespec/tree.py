@@ -1,0 +1,129 @@
+"""The tree IR: nodes, edges and leaves, checked against the robot.
+
+``build_tree`` is the semantic pass: names, the tree structure (one parent
+each, no cycles, every node reaches the root), dimensions, parameter
+references. Past it, the compiler trusts the IR.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import SpecError, TreespecError, did_you_mean
+from .leaves import LEAVES, Leaf, LeafContext
+from .maps import MAPS, EdgeMap, MapContext
+from .params import Params
+from .robot import Robot, build_robot
+from .spec import LoadedSpec, load_spec
+
+
+@dataclass
+class Node:
+    """A task space. The root (``name == 'root'``) is the configuration q."""
+
+    name: str
+    dim: int
+    parent: str | None = None
+    map: EdgeMap | None = None
+    children: list[str] = field(default_factory=list)
+    leaves: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Tree:
+    """A checked transform tree; ``nodes`` is in topological order, root first."""
+
+    name: str
+    robot: Robot
+    params: Params
+    regularization: float
+    nodes: dict[str, Node]
+    leaves: dict[str, Leaf]
+    source: LoadedSpec
+
+    def compile(self, **options):
+        """Compile into a callable :class:`~treespec.policy.Policy`."""
+        from .policy import Policy
+
+        return Policy.from_tree(self, **options)
+
+    def summary(self) -> str:
+        lines = [f"policy '{self.name}': robot {self.robot.summary()}",
+                 f"  q: {', '.join(self.robot.joint_names)}",
+                 f"  parameters: " + (", ".join(f"{p.name}[{p.size}]" for p in
+                                               self.params.items.values()) or "none"),
+                 f"  root regularization: {self.regularization}",
+                 f"  nodes ({len(self.nodes) - 1}):"]
+        for node in list(self.nodes.values())[1:]:
+            lines.append(f"    {node.name} [{node.dim}] <- {node.parent}: {node.map.describe()}")
+        lines.append(f"  leaves ({len(self.leaves)}):")
+        for name, leaf in self.leaves.items():
+            lines.append(f"    {name}: {leaf.describe()} on {leaf.node}")
+        return "\n".join(lines)
+
+
+def _order(spec, smap) -> list[str]:
+    """Node names in topological order; raise on unknown parents and cycles."""
+    known = ["root", *spec.nodes]
+    issues = []
+    for name, node in spec.nodes.items():
+        if node.parent not in known or node.parent == name:
+            why = "a node cannot be its own parent" if node.parent == name else \
+                f"unknown node '{node.parent}'" + did_you_mean(node.parent, known)
+            issues.append(smap.issue(("nodes", name, "parent"), why))
+    if issues:
+        raise SpecError(issues)
+    depth: dict[str, int] = {"root": 0}
+    for name in spec.nodes:
+        chain = [name]
+        while chain[-1] not in depth:
+            parent = spec.nodes[chain[-1]].parent
+            if parent in chain:
+                cycle = " -> ".join([*chain[chain.index(parent):], parent])
+                raise SpecError(smap.issue(("nodes", name, "parent"), f"the parents form a "
+                                           f"cycle ({cycle}); every node must reach 'root'"))
+            chain.append(parent)
+        for i, n in enumerate(reversed(chain[:-1])):
+            depth[n] = depth[chain[-1]] + i + 1
+    return sorted(spec.nodes, key=lambda n: depth[n])
+
+
+def build_tree(loaded: LoadedSpec) -> Tree:
+    """Semantic pass: LoadedSpec -> Tree, with located errors."""
+    spec, smap = loaded.spec, loaded.source
+    robot = build_robot(spec.robot, loaded.base_dir, smap)
+    params = Params(spec.parameters)
+    nodes = {"root": Node("root", robot.dof)}
+    for name in _order(spec, smap):
+        nspec = spec.nodes[name]
+        parent = nodes[nspec.parent]
+        ctx = MapContext(robot, params, smap, ("nodes", name, "map"), parent.name, parent.dim)
+        edge = MAPS[nspec.map.type](nspec.map, ctx)
+        nodes[name] = Node(name, edge.out_dim, parent.name, edge)
+        parent.children.append(name)
+    leaves: dict[str, Leaf] = {}
+    issues = []
+    for name, lspec in spec.leaves.items():
+        if lspec.node not in nodes:
+            issues.append(smap.issue(("leaves", name, "node"), f"unknown node '{lspec.node}'"
+                                     + did_you_mean(lspec.node, nodes)))
+            continue
+        ctx = LeafContext(robot, params, smap, ("leaves", name), lspec.node, nodes[lspec.node].dim)
+        try:
+            leaves[name] = LEAVES[lspec.type](lspec, ctx)
+        except SpecError as exc:
+            issues.extend(exc.issues)
+            continue
+        nodes[lspec.node].leaves.append(name)
+    if issues:
+        raise SpecError(issues)
+    return Tree(spec.name, robot, params, spec.root.regularization, nodes, leaves, loaded)
+
+
+def load(path: str | Path) -> Tree:
+    """Load, validate and check a spec file: ``treespec.load('arm.yaml') -> Tree``."""
+    return build_tree(load_spec(path))
+
+
+__all__ = ["Node", "Tree", "build_tree", "load", "TreespecError"]
