@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/treespec demo examples/panda_reach.yaml
+	$(BIN)/treespec demo examples/panda_reach.yaml -o out/demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -19,4 +19,4 @@ leaves:
   avoid_tip:   {node: tip_clear, type: obstacle, gain: 1.0e-3, cutoff: 0.1, metric: 10.0}
   avoid_elbow: {node: elbow_clear, type: obstacle, gain: 1.0e-3, cutoff: 0.1, metric: 10.0}
   limits:      {node: root, type: joint_limits}
-  posture:     {node: root, type: posture, metric: 0.05}
+  posture:     {node: root, type: posture, metric: 0.01}

@@ -10,7 +10,11 @@ Pinocchio's joint placements, joint axes and frame placements, with analytic
 
 from __future__ import annotations
 
+import contextlib
 import importlib.metadata
+import os
+import sys
+import tempfile
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -96,10 +100,23 @@ class Robot:
     def frame_names(self) -> list[str]:
         if self.model is None:
             return []
-        return [f.name for f in self.model.frames]
+        return list(dict.fromkeys(f.name for f in self.model.frames))
+
+    def frame_id(self, name: str) -> int:
+        """Pinocchio's id of a frame; where a joint and a body share a name, the body."""
+        import pinocchio as pin
+
+        ids = [i for i, f in enumerate(self.model.frames) if f.name == name]
+        bodies = [i for i in ids if self.model.frames[i].type == pin.FrameType.BODY]
+        return (bodies or ids)[0]
 
     def summary(self) -> str:
-        src = f"URDF {self.urdf_path}" if self.urdf_path else "point system"
+        if self.urdf_path is None:
+            src = "point system"
+        elif self.urdf_path.is_relative_to(robots_dir()):
+            src = f"example-robot-data {self.urdf_path.relative_to(robots_dir())}"
+        else:
+            src = f"URDF {self.urdf_path}"
         return f"{self.name}: {self.dof} dof ({src})"
 
     def pinocchio_q(self, q: np.ndarray) -> np.ndarray:
@@ -165,7 +182,7 @@ class Kinematics:
     def frame(self, name: str) -> tuple[ca.SX, ca.SX, int]:
         """World rotation, position and parent joint id of a named frame."""
         model = self.robot.model
-        f = model.frames[model.getFrameId(name)]
+        f = model.frames[self.robot.frame_id(name)]
         R0, p0 = self.joint_placement(f.parentJoint)
         Rf, pf = ca.DM(f.placement.rotation), ca.DM(f.placement.translation)
         return R0 @ Rf, p0 + R0 @ pf, f.parentJoint
@@ -229,13 +246,42 @@ def _resolve_urdf(spec: UrdfRobotSpec, base_dir: Path, smap: SourceMap) -> tuple
 
 
 def _parse_urdf(path: Path, smap: SourceMap):
+    """Parse with Pinocchio; XML errors first through the standard library (with a line)."""
+    import xml.etree.ElementTree as ET
+
     import pinocchio as pin
 
     try:
-        return pin.buildModelFromUrdf(str(path))
-    except Exception as exc:  # pinocchio raises ValueError/RuntimeError with C++ text
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise RobotError(smap.issue(("robot", "urdf"), f"the URDF does not parse: {first}")) from None
+        ET.parse(path)
+    except ET.ParseError as exc:
+        raise RobotError(smap.issue(("robot", "urdf"), f"the URDF does not parse: {path}: "
+                                    f"{exc}")) from None
+    with _captured_stderr() as log:
+        try:
+            return pin.buildModelFromUrdf(str(path))
+        except Exception as exc:  # pinocchio raises ValueError/RuntimeError with C++ text
+            text = str(exc).strip() or type(exc).__name__
+            failure = text.splitlines()[0]
+        sys.stderr.flush()
+        log.seek(0)
+        detail = " ".join(line.strip() for line in log.read().splitlines()
+                          if line.strip().startswith("Error:"))
+    raise RobotError(smap.issue(("robot", "urdf"), f"the URDF does not parse: {failure}"
+                                + (f" ({detail})" if detail else "")))
+
+
+@contextlib.contextmanager
+def _captured_stderr():
+    """Capture what C++ code (urdfdom) writes to file descriptor 2."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield tmp
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
 
 def build_urdf_robot(spec: UrdfRobotSpec, base_dir: Path, smap: SourceMap) -> Robot:

@@ -10,7 +10,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from ..errors import Issue, SpecError
+from ..errors import Issue, SpecError, did_you_mean
 from .models import SPEC_VERSION, Spec
 from .source import SourceMap, dotted, load_yaml, read_yaml
 
@@ -34,13 +34,22 @@ def _pydantic_issues(exc: ValidationError, smap: SourceMap) -> list[Issue]:
     issues = []
     for err in exc.errors(include_url=False):
         path = smap.resolve(err["loc"])
-        msg = err["msg"]
+        msg, at_key = err["msg"], err["type"] == "extra_forbidden"
         if err["type"] == "extra_forbidden":
             msg = f"unknown field '{err['loc'][-1]}'"
             path = (*path, err["loc"][-1]) if err["loc"][-1] not in path[-1:] else path
         elif err["type"] == "missing":
             msg = f"missing required field '{err['loc'][-1]}'"
-        issues.append(smap.issue(path, msg))
+        elif err["type"] == "union_tag_invalid":
+            ctx = err["ctx"]
+            tags = [t.strip(" '") for t in str(ctx["expected_tags"]).split(",")]
+            path = (*path, ctx["discriminator"].strip("'"))
+            msg = f"unknown type '{ctx['tag']}'" + did_you_mean(str(ctx["tag"]), tags)
+        elif err["type"] == "union_tag_not_found":
+            msg = "missing required field 'type'"
+        elif "input" in err and not isinstance(err["input"], dict | list):
+            msg = f"{msg}, found {err['input']!r}"
+        issues.append(smap.issue(path, msg, at_key))
     # one issue per location and message, in file order
     unique = {(i.location.line, i.location.column, i.path, i.message): i for i in issues}
     return [unique[k] for k in sorted(unique)]

@@ -24,6 +24,7 @@ class SourceMap:
 
     file: str
     positions: dict[PathKey, tuple[int, int]] = field(default_factory=dict)
+    key_positions: dict[PathKey, tuple[int, int]] = field(default_factory=dict)
 
     def locate(self, path: PathKey) -> Location:
         """The position of ``path``, or of its nearest recorded ancestor."""
@@ -46,7 +47,11 @@ class SourceMap:
                 out.append(part)
         return tuple(out)
 
-    def issue(self, path: PathKey, message: str) -> Issue:
+    def issue(self, path: PathKey, message: str, at_key: bool = False) -> Issue:
+        """An issue at ``path``'s value, or at its key when ``at_key`` (unknown fields)."""
+        if at_key and tuple(path) in self.key_positions:
+            line, col = self.key_positions[tuple(path)]
+            return Issue(Location(self.file, line, col), dotted(path), message)
         return Issue(self.locate(path), dotted(path), message)
 
 
@@ -83,6 +88,7 @@ class _Builder:
                     line, col = _mark(knode)
                     raise SpecError(Issue(Location(self.smap.file, line, col),
                                           dotted((*path, key)), "duplicate key"))
+                self.smap.key_positions[(*path, key)] = _mark(knode)
                 out[key] = self.build(vnode, (*path, key))
             return out
         if isinstance(node, yaml.SequenceNode):

@@ -1,0 +1,41 @@
+"""Shared fixtures: example paths, spec builders and the CLI runner."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from treespec.spec import load_spec_text
+from treespec.tree import build_tree
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = sorted((ROOT / "examples").glob("*.yaml"))
+
+
+def tree_from_text(text: str, base_dir: Path = ROOT / "examples", file: str = "spec.yaml"):
+    """Build a Tree from inline YAML (dedented)."""
+    return build_tree(load_spec_text(textwrap.dedent(text), file, base_dir))
+
+
+def central_jacobian(f, x: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """Central finite differences of f: R^n -> R^m at x, shape (m, n)."""
+    cols = []
+    for i in range(x.size):
+        e = np.zeros_like(x)
+        e[i] = h
+        cols.append((np.asarray(f(x + e)) - np.asarray(f(x - e))) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+@pytest.fixture
+def runner() -> CliRunner:
+    return CliRunner()
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(0)
