@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+import reference as ref
 import yaml
+from conftest import ROOT, tree_from_text
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-import reference as ref
-from conftest import ROOT, tree_from_text
 
 REL_TOL = 1e-9
 

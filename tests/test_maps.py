@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import central_jacobian, tree_from_text
 
 ALL_MAPS = """

@@ -11,7 +11,6 @@ from functools import wraps
 from pathlib import Path
 
 import click
-import numpy as np
 
 from .errors import TreespecError
 
@@ -64,7 +63,7 @@ def info(spec: Path) -> None:
 
     tree = load(spec)
     click.echo(tree.summary())
-    for role, f in compile_functions(tree).all().items():
+    for f in compile_functions(tree).all().values():
         click.echo(f"  {f.name()}: {f.n_instructions()} instructions, "
                    f"outputs {[f.size_out(i) for i in range(f.n_out())]}")
 

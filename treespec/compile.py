@@ -39,39 +39,39 @@ class Graph:
 def cholesky_solve(A: ca.SX, b: ca.SX) -> ca.SX:
     """Solve A x = b for symmetric positive definite A by an unrolled Cholesky."""
     n = A.shape[0]
-    L = [[None] * n for _ in range(n)]
+    L: dict[tuple[int, int], ca.SX] = {}
     for j in range(n):
-        s = A[j, j] - sum((L[j][k] ** 2 for k in range(j)), ca.SX(0))
-        L[j][j] = ca.sqrt(s)
+        s = A[j, j] - sum((L[j, k] ** 2 for k in range(j)), ca.SX(0))
+        L[j, j] = ca.sqrt(s)
         for i in range(j + 1, n):
-            s = A[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))
-            L[i][j] = s / L[j][j]
-    y = [None] * n
+            s = A[i, j] - sum((L[i, k] * L[j, k] for k in range(j)), ca.SX(0))
+            L[i, j] = s / L[j, j]
+    y: dict[int, ca.SX] = {}
     for i in range(n):
-        y[i] = (b[i] - sum((L[i][k] * y[k] for k in range(i)), ca.SX(0))) / L[i][i]
-    x = [None] * n
+        y[i] = (b[i] - sum((L[i, k] * y[k] for k in range(i)), ca.SX(0))) / L[i, i]
+    x: dict[int, ca.SX] = {}
     for i in reversed(range(n)):
-        x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))) / L[i][i]
-    return ca.vertcat(*x)
+        x[i] = (y[i] - sum((L[k, i] * x[k] for k in range(i + 1, n)), ca.SX(0))) / L[i, i]
+    return ca.vertcat(*[x[i] for i in range(n)])
 
 
 def forward(tree: Tree, q: ca.SX, P: ca.SX) -> tuple[dict, dict]:
     """Coordinates of every node and the Jacobian of every edge."""
-    kin = tree.robot.kinematics(q) if tree.robot.model is not None else None
+    kin = tree.robot.kinematics(q)
     z, J_edge = {"root": q}, {}
-    for name, node in list(tree.nodes.items())[1:]:
-        if node.map.from_config:
-            z[name], J_edge[name] = node.map.forward_config(kin, P)
+    for node in tree.task_nodes():
+        if node.edge.from_config:
+            z[node.name], J_edge[node.name] = node.edge.forward_config(kin, P)
         else:
-            z[name], J_edge[name] = node.map.forward(z[node.parent], P)
+            z[node.name], J_edge[node.name] = node.edge.forward(z[node.parent_name], P)
     return z, J_edge
 
 
 def task_jacobians(tree: Tree, J_edge: dict[str, ca.SX]) -> dict[str, ca.SX]:
     """Each node's Jacobian with respect to q, chained along the edges."""
     J = {"root": ca.SX.eye(tree.robot.dof)}
-    for name, node in list(tree.nodes.items())[1:]:
-        J[name] = J_edge[name] @ J[node.parent]
+    for node in tree.task_nodes():
+        J[node.name] = J_edge[node.name] @ J[node.parent_name]
     return J
 
 
@@ -83,13 +83,13 @@ def build_graph(tree: Tree) -> Graph:
     p = {n: ca.SX.zeros(node.dim) for n, node in tree.nodes.items()}
     M = {n: ca.SX.zeros(node.dim, node.dim) for n, node in tree.nodes.items()}
     for name, (pk, Mk, _) in terms.items():
-        node = tree.leaves[name].node
-        p[node] += pk
-        M[node] += Mk
-    for name, node in reversed(list(tree.nodes.items())[1:]):
-        Je = J_edge[name]
-        p[node.parent] += Je.T @ p[name]
-        M[node.parent] += Je.T @ M[name] @ Je
+        on = tree.leaves[name].node
+        p[on] += pk
+        M[on] += Mk
+    for node in reversed(tree.task_nodes()):
+        Je = J_edge[node.name]
+        p[node.parent_name] += Je.T @ p[node.name]
+        M[node.parent_name] += Je.T @ M[node.name] @ Je
     M_r, p_r = M["root"], p["root"]
     d = tree.robot.dof
     qd = cholesky_solve(M_r + tree.regularization * ca.SX.eye(d), p_r)

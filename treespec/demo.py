@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .leaves.attractor import Attractor
+from .leaves.posture import Posture
 from .rollout import rollout
 from .tree import load
 
@@ -14,7 +16,7 @@ from .tree import load
 def start_configuration(tree) -> np.ndarray:
     """The first posture leaf's rest configuration, else mid-range (0 where unbounded)."""
     for leaf in tree.leaves.values():
-        if leaf.type == "posture" and leaf.node == "root":
+        if isinstance(leaf, Posture) and leaf.node == "root":
             return leaf.rest.numeric(tree.params.defaults).copy()
     lo, hi = tree.robot.lower, tree.robot.upper
     return np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
@@ -35,7 +37,7 @@ def run_demo(spec: Path, out: Path, duration: float, dt: float):
     phi = np.array([policy.potential(q) for q in traj])
     yield f"rollout: {len(traj) - 1} RK4 steps of {dt} s from q0 = {np.round(q0, 3).tolist()}"
     for name, leaf in tree.leaves.items():
-        if leaf.type != "attractor":
+        if not isinstance(leaf, Attractor):
             continue
         goal = leaf.goal.numeric(tree.params.defaults)
         before = np.linalg.norm(policy.task(leaf.node, traj[0])[0] - goal)
@@ -45,4 +47,5 @@ def run_demo(spec: Path, out: Path, duration: float, dt: float):
         if leaf.type == "obstacle":
             d = min(policy.task(leaf.node, q)[0][0] for q in traj)
             yield f"  {name}: smallest distance {d:.4f} (cutoff {leaf.spec.cutoff})"
-    yield f"  potential {phi[0]:.4f} -> {phi[-1]:.4f}, largest step increase {np.diff(phi).max():.2e}"
+    yield (f"  potential {phi[0]:.4f} -> {phi[-1]:.4f}, "
+           f"largest step increase {np.diff(phi).max():.2e}")

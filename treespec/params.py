@@ -57,10 +57,10 @@ class Params:
 
 @dataclass(frozen=True)
 class Value:
-    """A constant or a parameter reference, with the size it must have."""
+    """A constant (``param`` None) or a reference to a parameter (``const`` unused)."""
 
-    const: np.ndarray | None
-    param: Param | None
+    const: np.ndarray
+    param: Param | None = None
 
     @property
     def size(self) -> int:
@@ -88,9 +88,9 @@ def resolve_value(raw, params: Params, smap: SourceMap, path: PathKey,
         if name not in params.items:
             raise SpecError(smap.issue(path, f"unknown parameter '${name}'"
                                        + did_you_mean(name, params.items)))
-        val = Value(None, params.items[name])
+        val = Value(np.zeros(0), params.items[name])
     else:
-        val = Value(np.atleast_1d(np.asarray(raw, dtype=float)), None)
+        val = Value(np.atleast_1d(np.asarray(raw, dtype=float)))
     if size is not None and val.size != size:
         src = f" (parameter '{raw}')" if isinstance(raw, str) else ""
         raise SpecError(smap.issue(path, f"{what} must have {size} entries to match the node's "

@@ -18,6 +18,7 @@ import tempfile
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -41,7 +42,8 @@ ROBOTS: dict[str, str] = {
     "baxter": "baxter_description/urdf/baxter.urdf",
     "z1": "z1_description/urdf/z1.urdf",
     "double_pendulum": "double_pendulum_description/urdf/double_pendulum.urdf",
-    "double_pendulum_continuous": "double_pendulum_description/urdf/double_pendulum_continuous.urdf",
+    "double_pendulum_continuous":
+        "double_pendulum_description/urdf/double_pendulum_continuous.urdf",
     "talos_left_arm": "talos_left_arm.urdf",
 }
 
@@ -88,7 +90,7 @@ class Robot:
     joint_names: list[str]
     lower: np.ndarray
     upper: np.ndarray
-    model: object | None = None  # pinocchio.Model, None for point systems
+    model: Any = None  # pinocchio.Model (no type stubs), None for point systems
     joints: list[Joint] = field(default_factory=list)
     urdf_path: Path | None = None
 
@@ -168,7 +170,7 @@ class Kinematics:
         if jid not in self._world:
             j = self._by_id[jid]
             R0, p0 = self.joint_placement(j.parent)
-            value = self.q[j.index] if j.index is not None else j.locked_value
+            value = self.q[j.index] if j.index is not None else ca.SX(j.locked_value)
             Rp, pp = ca.DM(j.placement[:3, :3]), ca.DM(j.placement[:3, 3])
             R = R0 @ Rp
             p = p0 + R0 @ pp
@@ -187,27 +189,27 @@ class Kinematics:
         Rf, pf = ca.DM(f.placement.rotation), ca.DM(f.placement.translation)
         return R0 @ Rf, p0 + R0 @ pf, f.parentJoint
 
-    def _active_chain(self, jid: int) -> list[Joint]:
-        supports = self.robot.model.supports[jid]
-        return [self._by_id[i] for i in supports if i in self._by_id
-                and self._by_id[i].index is not None]
+    def _active_chain(self, jid: int) -> list[tuple[Joint, int]]:
+        """The active joints that move joint ``jid``, with their index in q."""
+        chain = [self._by_id[i] for i in self.robot.model.supports[jid] if i in self._by_id]
+        return [(j, j.index) for j in chain if j.index is not None]
 
     def point_jacobian(self, jid: int, point: ca.SX) -> ca.SX:
         """d(point)/dq for a point rigidly attached to joint ``jid`` (3 x dof)."""
         J = ca.SX.zeros(3, self.robot.dof)
-        for j in self._active_chain(jid):
+        for j, col in self._active_chain(jid):
             R, o = self.joint_placement(j.pin_id)
             a = R @ ca.DM(j.axis)
-            J[:, j.index] = a if j.kind == "prismatic" else ca.cross(a, point - o)
+            J[:, col] = a if j.kind == "prismatic" else ca.cross(a, point - o)
         return J
 
     def angular_jacobian(self, jid: int) -> ca.SX:
         """World angular velocity Jacobian of joint ``jid``'s body (3 x dof)."""
         J = ca.SX.zeros(3, self.robot.dof)
-        for j in self._active_chain(jid):
+        for j, col in self._active_chain(jid):
             if j.kind != "prismatic":
                 R, _ = self.joint_placement(j.pin_id)
-                J[:, j.index] = R @ ca.DM(j.axis)
+                J[:, col] = R @ ca.DM(j.axis)
         return J
 
 

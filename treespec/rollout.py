@@ -15,7 +15,10 @@ def rollout(policy, q0, duration: float, dt: float, method: str = "rk4", **param
     steps = int(round(duration / dt))
     out = np.empty((steps + 1, *q.shape))
     out[0] = q
-    f = (lambda x: policy.batch(x, **params))
+
+    def f(x):
+        return policy.batch(x, **params)
+
     for k in range(steps):
         if method == "euler":
             q = q + dt * f(q)

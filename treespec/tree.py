@@ -29,6 +29,19 @@ class Node:
     children: list[str] = field(default_factory=list)
     leaves: list[str] = field(default_factory=list)
 
+    @property
+    def edge(self) -> EdgeMap:
+        """The map from the parent (task nodes only)."""
+        if self.map is None:
+            raise TypeError("the root has no edge map")
+        return self.map
+
+    @property
+    def parent_name(self) -> str:
+        if self.parent is None:
+            raise TypeError("the root has no parent")
+        return self.parent
+
 
 @dataclass
 class Tree:
@@ -42,6 +55,10 @@ class Tree:
     leaves: dict[str, Leaf]
     source: LoadedSpec
 
+    def task_nodes(self) -> list[Node]:
+        """Every node but the root, parents before children."""
+        return [n for n in self.nodes.values() if n.parent is not None]
+
     def compile(self, **options):
         """Compile into a callable :class:`~treespec.policy.Policy`."""
         from .policy import Policy
@@ -51,12 +68,12 @@ class Tree:
     def summary(self) -> str:
         lines = [f"policy '{self.name}': robot {self.robot.summary()}",
                  f"  q: {', '.join(self.robot.joint_names)}",
-                 f"  parameters: " + (", ".join(f"{p.name}[{p.size}]" for p in
+                 "  parameters: " + (", ".join(f"{p.name}[{p.size}]" for p in
                                                self.params.items.values()) or "none"),
                  f"  root regularization: {self.regularization}",
                  f"  nodes ({len(self.nodes) - 1}):"]
-        for node in list(self.nodes.values())[1:]:
-            lines.append(f"    {node.name} [{node.dim}] <- {node.parent}: {node.map.describe()}")
+        for node in self.task_nodes():
+            lines.append(f"    {node.name} [{node.dim}] <- {node.parent}: {node.edge.describe()}")
         lines.append(f"  leaves ({len(self.leaves)}):")
         for name, leaf in self.leaves.items():
             lines.append(f"    {name}: {leaf.describe()} on {leaf.node}")
@@ -109,9 +126,10 @@ def build_tree(loaded: LoadedSpec) -> Tree:
             issues.append(smap.issue(("leaves", name, "node"), f"unknown node '{lspec.node}'"
                                      + did_you_mean(lspec.node, nodes)))
             continue
-        ctx = LeafContext(robot, params, smap, ("leaves", name), lspec.node, nodes[lspec.node].dim)
+        lctx = LeafContext(robot, params, smap, ("leaves", name), lspec.node,
+                           nodes[lspec.node].dim)
         try:
-            leaves[name] = LEAVES[lspec.type](lspec, ctx)
+            leaves[name] = LEAVES[lspec.type](lspec, lctx)
         except SpecError as exc:
             issues.extend(exc.issues)
             continue

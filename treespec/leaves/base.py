@@ -64,7 +64,8 @@ class Leaf:
         ps = ca.SX.sym("P", P.shape[0])
         phi = self.potential(zs, ps)
         f = ca.Function("leaf", [zs, ps], [-ca.gradient(phi, zs), self.metric(zs, ps), phi])
-        return f(z, P)
+        p, M, value = f(z, P)
+        return p, M, value
 
     def describe(self) -> str:
         return self.type

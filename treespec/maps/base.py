@@ -62,7 +62,8 @@ class EdgeMap:
         ps = ca.SX.sym("P", P.shape[0])
         y = self.expression(xs, ps)
         f = ca.Function("edge", [xs, ps], [y, ca.jacobian(y, xs)])
-        return f(x, P)
+        value, jac = f(x, P)
+        return value, jac
 
     def forward_config(self, kin: Kinematics, P: ca.SX) -> tuple[ca.SX, ca.SX]:
         """For ``from_config`` maps: value and Jacobian with respect to q."""

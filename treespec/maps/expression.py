@@ -11,22 +11,26 @@ from __future__ import annotations
 import ast
 import math
 import operator
+from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 
 from ..errors import SpecError, did_you_mean
 from .base import EdgeMap, MapContext
 
-FUNCTIONS = {
+FUNCTIONS: dict[str, Callable[..., Any]] = {
     "sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "asin": ca.asin, "acos": ca.acos,
     "atan": ca.atan, "atan2": ca.atan2, "sinh": ca.sinh, "cosh": ca.cosh, "tanh": ca.tanh,
     "exp": ca.exp, "log": ca.log, "sqrt": ca.sqrt, "abs": ca.fabs, "fmin": ca.fmin,
     "fmax": ca.fmax,
 }
 ARITY = {"atan2": 2, "fmin": 2, "fmax": 2}
-BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
-          ast.Div: operator.truediv, ast.Pow: operator.pow}
-UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
+BINARY: dict[type, Callable[[Any, Any], Any]] = {
+    ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
+    ast.Div: operator.truediv, ast.Pow: operator.pow,
+}
+UNARY: dict[type, Callable[[Any], Any]] = {ast.USub: operator.neg, ast.UAdd: operator.pos}
 CONSTANTS = {"pi": math.pi}
 
 
@@ -48,20 +52,19 @@ class Translator:
         except SyntaxError as exc:
             raise ExpressionError(f"syntax error: {exc.msg}", exc.offset or 1) from None
 
-    def build(self, node: ast.expr, env: dict[str, ca.SX]):
-        kind = type(node)
-        if kind is ast.Constant and isinstance(node.value, int | float) \
+    def build(self, node: ast.expr, env: dict[str, ca.SX]) -> Any:
+        if isinstance(node, ast.Constant) and isinstance(node.value, int | float) \
                 and not isinstance(node.value, bool):
             return float(node.value)
-        if kind is ast.BinOp and type(node.op) in BINARY:
+        if isinstance(node, ast.BinOp) and type(node.op) in BINARY:
             return BINARY[type(node.op)](self.build(node.left, env), self.build(node.right, env))
-        if kind is ast.UnaryOp and type(node.op) in UNARY:
+        if isinstance(node, ast.UnaryOp) and type(node.op) in UNARY:
             return UNARY[type(node.op)](self.build(node.operand, env))
-        if kind is ast.Name:
+        if isinstance(node, ast.Name):
             return self._name(node, env)
-        if kind is ast.Subscript:
+        if isinstance(node, ast.Subscript):
             return self._subscript(node, env)
-        if kind is ast.Call:
+        if isinstance(node, ast.Call):
             return self._call(node, env)
         raise ExpressionError(f"'{ast.unparse(node)}' is not allowed; use numbers, + - * / **, "
                               f"x[i], parameters and the functions {', '.join(FUNCTIONS)}",

@@ -18,7 +18,7 @@ class PlaneDistance(EdgeMap):
 
     def check(self, ctx: MapContext) -> int:
         self.normal = ctx.value(self.spec.normal, "normal", ctx.in_dim)
-        if self.normal.const is not None and np.linalg.norm(self.normal.const) == 0:
+        if self.normal.param is None and np.linalg.norm(self.normal.const) == 0:
             raise SpecError(ctx.issue("normal", "the normal must not be zero"))
         point = self.spec.point if self.spec.point is not None else [0.0] * ctx.in_dim
         self.point = ctx.value(point, "point", ctx.in_dim)

@@ -30,8 +30,8 @@ class Model(BaseModel):
 class UrdfRobotSpec(Model):
     """A fixed-base robot from a URDF file or an example-robot-data name."""
 
-    urdf: str = Field(description="path relative to the spec file, or a robot name such as 'panda'")
-    joints: list[str] | None = Field(None, description="active joints, in order; default: all movable")
+    urdf: str = Field(description="path relative to the spec file, or a robot name ('panda')")
+    joints: list[str] | None = Field(None, description="active joints in order; default: all")
     locked: dict[str, float] = Field(default_factory=dict, description="locked joints and values")
 
 
@@ -197,6 +197,6 @@ class Spec(Model):
     name: Name
     robot: RobotSpec
     parameters: dict[Name, float | Vector] = Field(default_factory=dict)
-    root: RootSpec = RootSpec()
+    root: RootSpec = Field(default_factory=RootSpec)
     nodes: dict[Name, NodeSpec] = Field(default_factory=dict)
     leaves: dict[Name, LeafSpec] = Field(min_length=1)

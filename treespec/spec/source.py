@@ -88,7 +88,7 @@ class _Builder:
                     line, col = _mark(knode)
                     raise SpecError(Issue(Location(self.smap.file, line, col),
                                           dotted((*path, key)), "duplicate key"))
-                self.smap.key_positions[(*path, key)] = _mark(knode)
+                self.smap.key_positions[path + (key,)] = _mark(knode)
                 out[key] = self.build(vnode, (*path, key))
             return out
         if isinstance(node, yaml.SequenceNode):
@@ -115,7 +115,8 @@ def load_yaml(text: str, file: str) -> tuple[Any, SourceMap]:
     except yaml.constructor.ConstructorError as exc:
         mark = exc.problem_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)
-        raise SpecError(Issue(Location(file, line, col), "", f"YAML error: {exc.problem}")) from None
+        issue = Issue(Location(file, line, col), "", f"YAML error: {exc.problem}")
+        raise SpecError(issue) from None
     return data, smap
 
 
@@ -124,5 +125,6 @@ def read_yaml(path: str | Path) -> tuple[Any, SourceMap]:
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise SpecError(Issue(Location(str(path)), "", f"cannot read the spec: {exc.strerror}")) from None
+        issue = Issue(Location(str(path)), "", f"cannot read the spec: {exc.strerror}")
+        raise SpecError(issue) from None
     return load_yaml(text, str(path))

@@ -1,0 +1,118 @@
+"""Every example validates and compiles; the demo, CLI and saved policies work."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import EXAMPLES, ROOT
+
+from treespec import load, load_policy
+from treespec.cli import cli
+from treespec.spec import schema_json
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
+def test_example_validates_and_compiles(path, runner, tmp_path):
+    first = path.read_text().splitlines()[0]
+    assert first == "# yaml-language-server: $schema=../schemas/treespec.schema.json"
+    result = runner.invoke(cli, ["validate", str(path)])
+    assert result.exit_code == 0, result.output
+    assert f"{path}: valid" in result.output
+    result = runner.invoke(cli, ["compile", str(path), "-o", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    tree = load(path)
+    assert manifest["joint_names"] == tree.robot.joint_names
+    assert manifest["spec_sha256"] == tree.source.sha256
+    assert [p["name"] for p in manifest["parameters"]] == list(tree.params.items)
+
+
+def test_schema_file_is_current():
+    stored = (ROOT / "schemas" / "treespec.schema.json").read_text()
+    assert stored == schema_json(), "schemas/ is stale: run `make schema`"
+
+
+def test_schema_command_prints_schema(runner):
+    result = runner.invoke(cli, ["schema"])
+    assert result.exit_code == 0
+    assert json.loads(result.output)["title"] == "Spec"
+
+
+def test_examples_satisfy_schema():
+    import jsonschema
+    import yaml
+
+    schema = json.loads(schema_json())
+    for path in EXAMPLES:
+        jsonschema.validate(yaml.safe_load(path.read_text()), schema)
+
+
+def test_make_demo_command():
+    """`make demo` runs `treespec demo examples/panda_reach.yaml -o out/demo`."""
+    makefile = (ROOT / "Makefile").read_text()
+    line = next(x for x in makefile.splitlines() if "treespec demo" in x)
+    args = line.split("treespec", 1)[1].split()
+    proc = subprocess.run([sys.executable, "-m", "treespec.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert "policy 'panda_reach'" in out and "wrote out/demo/" in out
+    assert "manifest.json" in out and "policy.casadi" in out
+    before, after = map(float, re.search(r"reach: distance to goal ([\d.]+) -> ([\d.]+)",
+                                         out).groups())
+    assert before > 0.2 and after < 0.01
+    for m in re.finditer(r"avoid_\w+: smallest distance ([-\d.]+)", out):
+        assert float(m.group(1)) > 0.0
+    assert float(re.search(r"largest step increase (\S+)", out).group(1)) <= 0.0
+
+
+def test_info_and_graph(runner, tmp_path):
+    path = ROOT / "examples" / "panda_reach.yaml"
+    result = runner.invoke(cli, ["info", str(path)])
+    assert result.exit_code == 0
+    assert re.search(r"panda_reach_policy: \d+ instructions", result.output)
+    png = tmp_path / "tree.png"
+    result = runner.invoke(cli, ["graph", str(path), "-o", str(png)])
+    assert result.exit_code == 0, result.output
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_graph_layout_tells_leaf_kinds_apart():
+    from treespec.plots import tree_layout
+
+    boxes = tree_layout(load(ROOT / "examples" / "panda_reach.yaml"))
+    assert boxes["node:root"][3] == "root"
+    assert boxes["leaf:reach"][3] == "fixed"
+    assert boxes["leaf:reach"][1] == boxes["node:hand"][1] + 1
+    assert "R^3, frame_point" in boxes["node:hand"][2]
+
+
+def test_saved_policy_round_trip(tmp_path, rng):
+    policy = load(ROOT / "examples" / "panda_reach.yaml").compile()
+    policy.save(tmp_path)
+    loaded = load_policy(tmp_path)
+    for _ in range(20):
+        q = rng.uniform(-1, 1, size=7)
+        assert np.array_equal(policy(q), loaded(q))
+        assert policy.potential(q) == loaded.potential(q)
+        z, J = policy.task("hand", q)
+        z2, J2 = loaded.task("hand", q)
+        assert np.array_equal(z, z2) and np.array_equal(J, J2)
+    assert loaded.params.layout() == policy.params.layout()
+
+
+def test_saved_policy_loads_with_casadi_alone(tmp_path):
+    """The serialized function needs no treespec: a fresh interpreter with casadi only."""
+    policy = load(ROOT / "examples" / "planar_reach.yaml").compile()
+    policy.save(tmp_path)
+    code = ("import casadi, sys; f = casadi.Function.load(sys.argv[1]);"
+            "print(f.name(), f.size1_in(0), f.size1_in(1))")
+    proc = subprocess.run([sys.executable, "-I", "-c", code, str(tmp_path / "policy.casadi")],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["planar_reach_policy", "3", str(policy.params.size)]
