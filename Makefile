@@ -32,7 +32,7 @@ schema: $(STAMP)
 	$(BIN)/treespec schema > schemas/treespec.schema.json
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_compile.py
+	$(BIN)/python benchmarks/bench_policy.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

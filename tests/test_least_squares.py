@@ -28,7 +28,7 @@ def random_trees(draw):
     for k in range(draw(st.integers(0, 5))):
         parent = draw(st.sampled_from(sorted(model)))
         n_in = model[parent][2]
-        kind = draw(st.sampled_from(["affine", "sphere_distance", "joints"]))
+        kind = draw(st.sampled_from(["affine", "sphere_distance", "plane_distance", "joints"]))
         if kind == "affine":
             m = draw(st.integers(1, 4))
             A, b = rng.normal(size=(m, n_in)), rng.normal(size=m)
@@ -38,14 +38,23 @@ def random_trees(draw):
             c, r = rng.normal(size=n_in), float(rng.uniform(0.0, 0.3))
             spec = {"type": "sphere_distance", "center": c.tolist(), "radius": r}
             model[f"n{k}"] = (parent, ("sphere", c, r), 1)
+        elif kind == "plane_distance":
+            nrm, x0, off = rng.normal(size=n_in), rng.normal(size=n_in), float(rng.normal())
+            spec = {"type": "plane_distance", "normal": nrm.tolist(), "point": x0.tolist(),
+                    "offset": off}
+            model[f"n{k}"] = (parent, ("plane", nrm, x0, off), 1)
         else:
             idx = sorted(rng.choice(n_in, size=rng.integers(1, n_in + 1), replace=False).tolist())
             spec = {"type": "joints", "joints": idx}
             model[f"n{k}"] = (parent, ("joints", idx), len(idx))
         nodes[f"n{k}"] = {"parent": parent, "map": spec}
+    q = rng.uniform(-1.9, 1.9, size=dof)
+    z, _ = numpy_forward(model, q)
     for name, (_, edge, dim) in model.items():
         choice = draw(st.sampled_from(["attractor", "regularizer", "obstacle", "none"]))
-        if choice == "obstacle" and edge is not None and edge[0] == "sphere":
+        # obstacles only where the start is well outside them: the barrier's domain is d > 0
+        if choice == "obstacle" and edge is not None and edge[0] in ("sphere", "plane") \
+                and z[name][0] > 0.2:
             leaves[f"l_{name}"] = {"node": name, "type": "obstacle", "gain": 0.01, "cutoff": 1.5}
         elif choice == "attractor":
             leaves[f"l_{name}"] = {"node": name, "type": "attractor",
@@ -60,7 +69,6 @@ def random_trees(draw):
     spec = {"treespec": 1, "name": "random", "robot": {"dof": dof, "lower": lower.tolist(),
             "upper": upper.tolist()}, "root": {"regularization": 0.02},
             "nodes": nodes, "leaves": leaves}
-    q = rng.uniform(-1.9, 1.9, size=dof)
     return spec, model, q
 
 
@@ -77,6 +85,9 @@ def numpy_forward(model, q):
             diff = x - edge[1]
             z[name] = np.array([np.linalg.norm(diff) - edge[2]])
             Je = (diff / np.linalg.norm(diff))[None, :]
+        elif edge[0] == "plane":
+            unit = edge[1] / np.linalg.norm(edge[1])
+            z[name], Je = np.array([unit @ (x - edge[2]) - edge[3]]), unit[None, :]
         else:
             z[name], Je = x[edge[1]], np.eye(x.size)[edge[1]]
         J[name] = Je @ Jx

@@ -141,7 +141,7 @@ class Policy:
 def _load_native(f: ca.Function, dof: int, n_par: int):
     from .native import NativeFunction, build_library
 
-    lib = build_library(f, ("-O1",))
+    lib = build_library(f, ("-O2",))
     return None if lib is None else NativeFunction(lib, f.name(), dof, n_par, dof)
 
 
