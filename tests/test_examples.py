@@ -75,7 +75,8 @@ def test_info_and_graph(runner, tmp_path):
     path = ROOT / "examples" / "panda_reach.yaml"
     result = runner.invoke(cli, ["info", str(path)])
     assert result.exit_code == 0
-    assert re.search(r"panda_reach_policy: \d+ instructions", result.output)
+    assert re.search(r"panda_reach_policy\s+│\s+\d+\s+│ q\[7\], params\[7\]\s+│ 7x1",
+                     result.output), result.output
     png = tmp_path / "tree.png"
     result = runner.invoke(cli, ["graph", str(path), "-o", str(png)])
     assert result.exit_code == 0, result.output

@@ -48,6 +48,7 @@ def test_parameters_by_name(policy, rng):
                           policy(q, target=[0.5, 0.3, 0.35]))
     moved = policy(q, target=[0.2, -0.4, 0.6])
     assert np.abs(moved - default).max() > 1e-3
+    assert np.array_equal(policy(q), default)  # the defaults are restored after an override
     targets = rng.uniform(-0.5, 0.5, size=(5, 3))
     Q = np.tile(q, (5, 1))
     per_state = policy.batch(Q, target=targets)

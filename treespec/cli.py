@@ -58,14 +58,21 @@ def validate(spec: Path) -> None:
 @reports_errors
 def info(spec: Path) -> None:
     """Summary of SPEC with the compiled graph's sizes."""
+    from rich.console import Console
+    from rich.table import Table
+
     from .compile import compile_functions
     from .tree import load
 
     tree = load(spec)
     click.echo(tree.summary())
+    table = Table("function", "instructions", "inputs", "outputs", title="compiled functions")
     for f in compile_functions(tree).all().values():
-        click.echo(f"  {f.name()}: {f.n_instructions()} instructions, "
-                   f"outputs {[f.size_out(i) for i in range(f.n_out())]}")
+        shapes = [f"{f.size1_out(i)}x{f.size2_out(i)}" for i in range(f.n_out())]
+        table.add_row(f.name(), str(f.n_instructions()),
+                      ", ".join(f"{f.name_in(i)}[{f.numel_in(i)}]" for i in range(f.n_in())),
+                      ", ".join(shapes))
+    Console(width=120).print(table)
 
 
 @cli.command("compile")

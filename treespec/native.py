@@ -115,9 +115,13 @@ class NativeFunction:
         self._out = np.zeros(n_out)
         self._ptrs = (self._q.ctypes.data, self._p.ctypes.data, self._out.ctypes.data)
 
-    def one(self, q: np.ndarray, p: np.ndarray) -> np.ndarray:
-        self._q[:] = q
+    def set_params(self, p: np.ndarray) -> None:
+        """Fill the parameter buffer that ``one`` reads."""
         self._p[:self.n_par] = p
+
+    def one(self, q: np.ndarray) -> np.ndarray:
+        """qd for q, with the parameters last given to ``set_params``."""
+        self._q[:] = q
         self._one(*self._ptrs)
         return self._out.copy()
 

@@ -38,6 +38,7 @@ class Policy:
         self._native = None
         if native:
             self._native = _load_native(functions["policy"], self.dof, params.size)
+        self._native_has_defaults = False  # whether its parameter buffer holds the defaults
         self._maps: dict[int, ca.Function] = {}
 
     # ------------------------------------------------------------ building
@@ -66,10 +67,13 @@ class Policy:
 
     def __call__(self, q, **params) -> np.ndarray:
         """qd (dof,) for q (dof,); parameters by name override their defaults."""
-        p = self._pvec(params)
-        if self._native is not None:
-            return self._native.one(q, p)
-        return np.asarray(self.functions["policy"](q, p)).reshape(-1)
+        native = self._native
+        if native is not None:
+            if params or not self._native_has_defaults:  # copy parameters only when they change
+                native.set_params(self._pvec(params))
+                self._native_has_defaults = not params
+            return native.one(q)
+        return np.asarray(self.functions["policy"](q, self._pvec(params))).reshape(-1)
 
     def batch(self, Q, **params) -> np.ndarray:
         """qd (N, dof) for Q (N, dof). A parameter may be given per state, shape (N, size)."""
