@@ -28,6 +28,9 @@ def reports_errors(fn):
             for issue in exc.issues:
                 click.echo(f"{issue}", err=True)
             sys.exit(EXIT_USAGE)
+        except OSError as exc:  # unwritable output directory, full disk, ...
+            click.echo(f"{exc.filename or ''}: {exc.strerror or exc}", err=True)
+            sys.exit(1)
 
     return wrapper
 
@@ -79,14 +82,22 @@ def info(spec: Path) -> None:
 @spec_arg
 @click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
               required=True, help="directory to write the saved policy to")
+@click.option("--target", type=click.Choice(["casadi", "c"]), default="casadi", show_default=True,
+              help="casadi: serialized CasADi functions; c: C99 source, header and build files")
 @reports_errors
-def compile_cmd(spec: Path, out: Path) -> None:
-    """Compile SPEC and save the policy (CasADi functions + manifest.json) to OUT."""
+def compile_cmd(spec: Path, out: Path, target: str) -> None:
+    """Compile SPEC and write the policy to OUT (with manifest.json)."""
     from .tree import load
 
     policy = load(spec).compile(native=False)
-    policy.save(out)
-    click.echo(f"wrote {out}/ ({len(policy.functions)} CasADi functions, manifest.json)")
+    if target == "casadi":
+        policy.save(out)
+        click.echo(f"wrote {out}/ ({len(policy.functions)} CasADi functions, manifest.json)")
+        return
+    result = policy.export_c(out)
+    click.echo(f"wrote {out}/: " + ", ".join(p.name for p in result.files))
+    for message in result.messages:
+        click.echo(message)
 
 
 @cli.command()

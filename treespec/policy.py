@@ -137,6 +137,12 @@ class Policy:
         (directory / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
         return directory
 
+    def export_c(self, directory: str | Path, build: bool = True):
+        """Write the dependency-free C99 export (see :mod:`treespec.codegen`)."""
+        from .codegen import export_c
+
+        return export_c(self, directory, build)
+
     def __repr__(self) -> str:
         return (f"Policy('{self.name}', dof={self.dof}, params={list(self.params.items)}, "
                 f"backend={self.backend})")

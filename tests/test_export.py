@@ -1,0 +1,235 @@
+"""The C export: strict builds, agreement with Python, linking, the example and its builds."""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from conftest import EXAMPLES, ROOT
+from treespec import load
+from treespec.cli import cli
+from treespec.codegen import STRICT_FLAGS
+
+CC = shutil.which("cc") or shutil.which("gcc")
+needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler")
+
+
+def build_shared(directory, name):
+    lib = directory / f"lib{name}.so"
+    subprocess.run([CC, *STRICT_FLAGS, "-fPIC", "-shared", "-o", str(lib),
+                    str(directory / f"{name}.c"), "-lm"], check=True)
+    return lib
+
+
+class Exported:
+    """ctypes view of an exported policy."""
+
+    def __init__(self, lib_path, name, nq):
+        self.lib = ctypes.CDLL(str(lib_path))
+        self.nq = nq
+        self.policy = getattr(self.lib, f"{name}_policy")
+        self.potential = getattr(self.lib, f"{name}_potential")
+        for f in (self.policy, self.potential):
+            f.argtypes = [ctypes.c_void_p] * 4
+            f.restype = ctypes.c_int
+        size = getattr(self.lib, f"{name}_workspace_size")
+        size.restype = ctypes.c_ulong
+        self.ws = ctypes.create_string_buffer(size())
+        self.fill = getattr(self.lib, f"{name}_default_params")
+        self.fill.argtypes = [ctypes.c_void_p]
+
+    def __call__(self, q, params=None):
+        q = np.ascontiguousarray(q, dtype=float)
+        out = np.full(self.nq, 7.0)
+        p = None if params is None else np.ascontiguousarray(params, dtype=float)
+        rc = self.policy(q.ctypes.data, None if p is None else p.ctypes.data, out.ctypes.data,
+                         ctypes.addressof(self.ws))
+        return rc, out
+
+
+@pytest.fixture(scope="module", params=EXAMPLES, ids=lambda p: p.stem)
+def exported(request, tmp_path_factory):
+    tree = load(request.param)
+    policy = tree.compile(native=False)
+    out = tmp_path_factory.mktemp(tree.name)
+    result = policy.export_c(out)
+    return tree, policy, out, result
+
+
+@needs_cc
+def test_export_builds_strictly_and_matches_python(exported, rng):
+    tree, policy, out, result = exported
+    assert result.built and "-Werror" in result.messages[0]
+    c = Exported(build_shared(out, tree.name), tree.name, tree.robot.dof)
+    P = tree.params.defaults
+    Q = rng.uniform(tree.robot.lower + 0.05, tree.robot.upper - 0.05, size=(1000, tree.robot.dof))
+    expected = policy.batch(Q)
+    worst = 0.0
+    for q, want in zip(Q, expected, strict=True):
+        rc, got = c(q, P)
+        assert rc == 0
+        worst = max(worst, np.abs(got - want).max())
+    assert worst <= 1e-12
+    rc, got = c(Q[0])  # NULL params: the defaults
+    assert rc == 0 and np.abs(got - expected[0]).max() <= 1e-12
+    phi = np.zeros(1)
+    q0 = np.ascontiguousarray(Q[0])
+    assert c.potential(q0.ctypes.data, None, phi.ctypes.data, ctypes.addressof(c.ws)) == 0
+    assert phi[0] == pytest.approx(policy.potential(Q[0]), rel=1e-12)
+
+
+@needs_cc
+def test_default_params_fill(exported):
+    tree, _, out, _ = exported
+    c = Exported(build_shared(out, tree.name), tree.name, tree.robot.dof)
+    buf = np.full(max(tree.params.size, 1), np.nan)
+    c.fill(buf.ctypes.data)
+    assert np.array_equal(buf[:tree.params.size], tree.params.defaults)
+
+
+@needs_cc
+def test_non_finite_input_returns_nonzero_and_zeroes_qdot(exported):
+    tree, _, out, _ = exported
+    c = Exported(build_shared(out, tree.name), tree.name, tree.robot.dof)
+    for bad in (np.nan, np.inf, -np.inf):
+        q = np.zeros(tree.robot.dof)
+        q[-1] = bad
+        rc, qd = c(q)
+        assert rc == 1 and np.array_equal(qd, np.zeros(tree.robot.dof))
+    if tree.params.size:
+        P = tree.params.defaults.copy()
+        P[0] = np.nan
+        rc, qd = c(np.zeros(tree.robot.dof), P)
+        assert rc == 1 and np.array_equal(qd, np.zeros(tree.robot.dof))
+
+
+@needs_cc
+def test_every_exported_symbol_is_prefixed(exported):
+    tree, _, out, _ = exported
+    obj = out / "sym.o"
+    subprocess.run([CC, *STRICT_FLAGS, "-c", "-o", str(obj), str(out / f"{tree.name}.c")],
+                   check=True)
+    nm = subprocess.run(["nm", "-g", "--defined-only", str(obj)], capture_output=True,
+                        text=True, check=True).stdout
+    symbols = [line.split()[-1] for line in nm.splitlines() if line.strip()]
+    assert symbols and all(s.startswith(f"{tree.name}_") for s in symbols), symbols
+
+
+@needs_cc
+def test_header_documents_layout(exported):
+    tree, _, out, _ = exported
+    header = (out / f"{tree.name}.h").read_text()
+    N = tree.name.upper()
+    assert f"#define {N}_NQ {tree.robot.dof}" in header
+    for i, joint in enumerate(tree.robot.joint_names):
+        assert f"q[{i}]  {joint}" in header
+    for p in tree.params.items.values():
+        assert f"#define {N}_PARAM_{p.name.upper()}_OFFSET {p.offset}" in header
+        assert f"{p.name} (size {p.size})" in header
+    assert tree.source.sha256 in header
+
+
+@needs_cc
+def test_example_builds_with_make_and_cmake_and_agrees(exported):
+    tree, policy, out, _ = exported
+    q = 0.5 * (np.where(np.isfinite(tree.robot.lower), tree.robot.lower, -1)
+               + np.where(np.isfinite(tree.robot.upper), tree.robot.upper, 1)) + 0.1
+    args = [repr(float(x)) for x in q]
+    builds = [out / "make"]
+    shutil.copytree(out, builds[0], ignore=shutil.ignore_patterns("*.so", "*.o", "make"))
+    subprocess.run(["make", "-s", "-C", str(builds[0])], check=True, capture_output=True)
+    exes = [builds[0] / f"{tree.name}_example"]
+    if shutil.which("cmake"):
+        build = out / "cmake-build"
+        subprocess.run(["cmake", "-S", str(out), "-B", str(build)], check=True,
+                       capture_output=True)
+        subprocess.run(["cmake", "--build", str(build)], check=True, capture_output=True)
+        exes.append(build / f"{tree.name}_example")
+    for exe in exes:
+        proc = subprocess.run([str(exe), *args], capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+        lines = dict(line.split(" ", 1) for line in proc.stdout.splitlines())
+        assert lines["rc"] == "0"
+        qd = np.array([float(x) for x in lines["qdot"].split()])
+        assert np.abs(qd - policy(q)).max() <= 1e-12
+        assert float(lines["phi"]) == pytest.approx(policy.potential(q), rel=1e-12)
+        bench = subprocess.run([str(exe), "--bench", "1000", *args], capture_output=True,
+                               text=True)
+        assert bench.returncode == 0 and "ns per call" in bench.stdout
+        bad = subprocess.run([str(exe), "1.0"], capture_output=True, text=True)
+        assert bad.returncode == 2 and "usage" in bad.stderr
+
+
+@needs_cc
+def test_two_policies_link_into_one_program(tmp_path):
+    names = []
+    for path in EXAMPLES:
+        tree = load(path)
+        tree.compile(native=False).export_c(tmp_path, build=False)
+        names.append((tree.name, tree.robot.dof))
+    main = ['#include <stdio.h>'] + [f'#include "{n}.h"' for n, _ in names]
+    main.append("int main(void) {\n  int rc = 0;")
+    for n, dof in names:
+        main.append(f"  {{ double q[{dof}] = {{0}}, qd[{dof}]; {n}_workspace ws;\n"
+                    f"    rc |= {n}_policy(q, 0, qd, &ws); printf(\"{n} %g\\n\", qd[0]); }}")
+    main.append("  return rc;\n}\n")
+    (tmp_path / "both.c").write_text("\n".join(main))
+    exe = tmp_path / "both"
+    subprocess.run([CC, *STRICT_FLAGS, "-o", str(exe), str(tmp_path / "both.c"),
+                    *[str(tmp_path / f"{n}.c") for n, _ in names], "-lm"], check=True)
+    proc = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert proc.returncode == 0
+    assert [line.split()[0] for line in proc.stdout.splitlines()] == [n for n, _ in names]
+
+
+def test_without_compiler_sources_are_written(tmp_path, monkeypatch):
+    import treespec.codegen as codegen
+
+    monkeypatch.setattr(codegen, "find_compiler", lambda: None)
+    policy = load(ROOT / "examples" / "planar_reach.yaml").compile(native=False)
+    result = policy.export_c(tmp_path)
+    assert not result.built
+    assert "could not be test-built" in result.messages[0]
+    assert (tmp_path / "planar_reach.c").is_file() and (tmp_path / "planar_reach.h").is_file()
+
+
+def test_cli_target_c(runner, tmp_path):
+    out = tmp_path / "c"
+    result = runner.invoke(cli, ["compile", str(ROOT / "examples" / "planar_reach.yaml"),
+                                 "-o", str(out), "--target", "c"])
+    assert result.exit_code == 0, result.output
+    assert "planar_reach.h" in result.output
+    import json
+
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["c"]["nq"] == 3 and "planar_reach_policy" in manifest["c"]["policy"]
+    assert manifest["c"]["workspace"]["w"] >= 1
+
+
+def test_cli_target_c_on_invalid_spec(runner, tmp_path):
+    spec = tmp_path / "bad.yaml"
+    spec.write_text("treespec: 1\nname: x\nrobot: {dof: 2}\nleaves:\n"
+                    "  a: {node: nowhere, type: regularizer}\n")
+    result = runner.invoke(cli, ["compile", str(spec), "-o", str(tmp_path / "o"), "--target", "c"])
+    assert result.exit_code == 2
+    assert result.stderr.startswith(f"{spec}:5:13: leaves.a.node: unknown node 'nowhere'")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("valgrind") is None or CC is None, reason="needs valgrind")
+def test_example_under_valgrind(exported):
+    tree, _, out, _ = exported
+    exe = out / "vg_example"
+    subprocess.run([CC, "-std=c99", "-O0", "-g", "-o", str(exe), str(out / "example_main.c"),
+                    str(out / f"{tree.name}.c"), "-lm"], check=True)
+    args = ["0.1"] * tree.robot.dof
+    proc = subprocess.run(["valgrind", "--error-exitcode=9", "--leak-check=full",
+                           "--errors-for-leak-kinds=all", str(exe), *args],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "ERROR SUMMARY: 0 errors" in proc.stderr

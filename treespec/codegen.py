@@ -1,0 +1,185 @@
+"""C export: a compiled policy as dependency-free C99 for a control loop.
+
+``export_c`` writes, into one directory:
+
+- ``<name>.c``: CasADi's generated code for the policy and the potential
+  (SX, so kinematics and hand-designed leaves unroll into straight-line code)
+  followed by treespec's entry points;
+- ``<name>.h``: the interface, documenting the layout of every input and
+  output (joint order, each parameter's offset, size and default, buffer
+  sizes) in comments and macros;
+- ``example_main.c``, ``Makefile``, ``CMakeLists.txt``: a static library and
+  an example that reads q from argv and prints qdot, or times calls;
+- ``manifest.json``: the saved policy's manifest plus the C layout.
+
+The entry points allocate nothing, keep all scratch memory in the caller's
+``<name>_workspace`` and touch no global mutable state, so they are
+re-entrant. Every exported symbol starts with ``<name>_``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+
+from .errors import ExportError
+from .native import find_compiler
+
+STRICT_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic")
+TEMPLATES = Path(__file__).with_name("templates")
+
+
+@dataclass
+class ExportResult:
+    directory: Path
+    files: list[Path]
+    compiler: str | None
+    built: bool
+    messages: list[str] = field(default_factory=list)
+
+
+def _c_name(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_]", "_", text)
+
+
+def _double_list(values) -> str:
+    return ", ".join(repr(float(v)) for v in values) or "0.0"
+
+
+def _casadi_source(name: str, functions: dict[str, ca.Function]) -> tuple[str, dict]:
+    """CasADi's C for policy and potential, renamed ``<name>_casadi_<role>``, and sizes."""
+    q = ca.SX.sym("q", functions["policy"].size1_in(0))
+    P = ca.SX.sym("params", functions["policy"].size1_in(1))
+    renamed = [ca.Function(f"{name}_casadi_{role}", [q, P], [functions[role](q, P)],
+                           ["q", "params"], ["out"], {"cse": True})
+               for role in ("policy", "potential")]
+    sizes = {k: max(getattr(f, f"sz_{k}")() for f in renamed) for k in ("arg", "res", "iw", "w")}
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "with_export": False,
+                                            "casadi_real": "double",
+                                            "casadi_int": "long long int"})
+        for f in renamed:
+            cg.add(f)
+        src = Path(cg.generate(tmp + "/")).read_text()
+    return _mark_parameters_used(src), sizes
+
+
+_DEFINITION = re.compile(r"^(?:static )?[A-Za-z_][\w \*]*\b\w+\(([^()]*)\)\s*\{\s*$")
+
+
+def _mark_parameters_used(src: str) -> str:
+    """Add ``(void)p;`` for every parameter of every function definition.
+
+    CasADi's generated functions take (arg, res, iw, w, mem) whether they use
+    them or not; this keeps ``-Wall -Wextra -Werror`` builds quiet without
+    compiler-specific pragmas.
+    """
+    out = []
+    for line in src.splitlines():
+        out.append(line)
+        m = _DEFINITION.match(line)
+        if m and m.group(1).strip() not in ("", "void"):
+            names = [re.findall(r"\w+", p)[-1] for p in m.group(1).split(",")]
+            out.append("  " + " ".join(f"(void){n};" for n in names))
+    return "\n".join(out) + "\n"
+
+
+def _header_layout(name: str, policy, sizes: dict) -> dict[str, str]:
+    N = name.upper()
+    joints = "\n".join(f" *   q[{i}]  {j}" for i, j in enumerate(policy.joint_names))
+    joint_macros = "\n".join(f"#define {N}_Q_{_c_name(j).upper()} {i}"
+                             for i, j in enumerate(policy.joint_names))
+    params, param_macros = [], []
+    for p in policy.params.items.values():
+        params.append(f" *   params[{p.offset}..{p.offset + p.size - 1}]  {p.name} "
+                      f"(size {p.size}), default [{_double_list(p.default)}]")
+        param_macros += [f"#define {N}_PARAM_{p.name.upper()}_OFFSET {p.offset}",
+                         f"#define {N}_PARAM_{p.name.upper()}_SIZE {p.size}"]
+    return {
+        "NAME": name, "NAME_UPPER": N, "NQ": str(policy.dof),
+        "NPARAMS": str(policy.params.size),
+        "JOINTS": joints, "JOINT_MACROS": joint_macros,
+        "PARAMS": "\n".join(params) or " *   (none)",
+        "PARAM_MACROS": "\n".join(param_macros),
+        "SZ_ARG": str(sizes["arg"] + 1), "SZ_RES": str(sizes["res"] + 1),
+        "SZ_IW": str(sizes["iw"] + 1), "SZ_W": str(sizes["w"] + 1),
+        "SPEC_SHA256": policy.manifest.get("spec_sha256", ""),
+        "VERSION": policy.manifest.get("treespec_version", ""),
+        "DEFAULTS": _double_list(policy.params.defaults),
+    }
+
+
+def _fill(template: str, values: dict[str, str]) -> str:
+    text = (TEMPLATES / template).read_text()
+    for key, value in values.items():
+        text = text.replace("@" + key + "@", value)
+    leftover = re.findall(r"@[A-Z_]+@", text)
+    if leftover:
+        raise ExportError(f"template {template}: unfilled {leftover}")
+    return text
+
+
+def generate_c(policy) -> dict[str, str]:
+    """File name -> text of the whole export (nothing is written)."""
+    name = policy.name
+    src, sizes = _casadi_source(name, policy.functions)
+    values = _header_layout(name, policy, sizes)
+    manifest = dict(policy.manifest, c={
+        "header": f"{name}.h", "source": f"{name}.c",
+        "policy": f"int {name}_policy(const double *q, const double *params, double *qdot, "
+                  f"{name}_workspace *ws)",
+        "potential": f"int {name}_potential(const double *q, const double *params, "
+                     f"double *phi, {name}_workspace *ws)",
+        "default_params": f"void {name}_default_params(double *params)",
+        "nq": policy.dof, "nparams": policy.params.size, "nqdot": policy.dof,
+        "workspace": {k: int(values[f"SZ_{k.upper()}"]) for k in ("arg", "res", "iw", "w")},
+        "return_codes": {"0": "success", "1": "q or params not finite (qdot zeroed)",
+                         "2": "result not finite (qdot zeroed)"},
+    })
+    return {
+        f"{name}.h": _fill("policy.h.in", values),
+        f"{name}.c": src + _fill("policy.c.in", values),
+        "example_main.c": _fill("example_main.c.in", values),
+        "Makefile": _fill("Makefile.in", values),
+        "CMakeLists.txt": _fill("CMakeLists.txt.in", values),
+        "manifest.json": json.dumps(manifest, indent=2) + "\n",
+    }
+
+
+def test_build(directory: Path, name: str, cc: str) -> tuple[bool, str]:
+    """Compile ``<name>.c`` and the example with strict flags; (ok, compiler output)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [cc, *STRICT_FLAGS, "-o", f"{tmp}/example", str(directory / "example_main.c"),
+               str(directory / f"{name}.c"), "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+    return proc.returncode == 0, proc.stderr.strip()
+
+
+def export_c(policy, directory: str | Path, build: bool = True) -> ExportResult:
+    """Write the C export of ``policy`` into ``directory`` and test-build it."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    files = []
+    for fname, text in generate_c(policy).items():
+        (directory / fname).write_text(text)
+        files.append(directory / fname)
+    result = ExportResult(directory, files, find_compiler(), False)
+    if not build:
+        return result
+    if result.compiler is None:
+        result.messages.append("no C compiler found (set CC): the sources are written but "
+                               "could not be test-built")
+        return result
+    ok, log = test_build(directory, policy.name, result.compiler)
+    if not ok:
+        raise ExportError(f"{directory / (policy.name + '.c')}: the generated C does not build "
+                          f"with {result.compiler} {' '.join(STRICT_FLAGS)}:\n{log}")
+    result.built = True
+    result.messages.append(f"test-built with {result.compiler} {' '.join(STRICT_FLAGS)}")
+    return result
