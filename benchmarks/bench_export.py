@@ -21,7 +21,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import textwrap
 import time
 from pathlib import Path
 
@@ -31,8 +30,8 @@ import numpy as np
 import treespec
 from treespec.codegen import STRICT_FLAGS, _mark_parameters_used
 from treespec.compile import forward, task_jacobians
-from treespec.tree import build_tree
 from treespec.spec import load_spec_text
+from treespec.tree import build_tree
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "panda_reach.yaml"
@@ -174,7 +173,7 @@ def pinocchio_source(tree) -> str:
                             ids=", ".join(ids), rounds=ROUNDS, calls=CALLS)
 
 
-def pinocchio_time(tree, tmp: Path) -> float:
+def pinocchio_build(tree, tmp: Path) -> Path:
     src = tmp / "pin_bench.cpp"
     src.write_text(pinocchio_source(tree))
     inc, lib = SITE / "cmeel.prefix" / "include", SITE / "cmeel.prefix" / "lib"
@@ -185,13 +184,13 @@ def pinocchio_time(tree, tmp: Path) -> float:
     run(["g++", "-O3", "-DNDEBUG", "-std=c++17", *defs, f"-I{inc}", f"-I{eigen}", str(src),
          "-o", str(tmp / "pin_bench"), f"-L{lib}", "-lpinocchio_default",
          f"-Wl,-rpath,{lib}"])
-    return float(run([str(tmp / "pin_bench")]).stdout.split()[0])
+    return tmp / "pin_bench"
 
 
 def obstacle_spec(k: int) -> str:
     """The Panda reach tree with k sphere obstacles, each seen by the three control points."""
-    lines = [l for l in SPEC.read_text().splitlines()
-             if not any(s in l for s in ("_clear", "avoid_"))]
+    lines = [line for line in SPEC.read_text().splitlines()
+             if not any(s in line for s in ("_clear", "avoid_"))]
     text = "\n".join(lines) + "\n"
     nodes, leaves = [], []
     for i in range(k):
@@ -235,11 +234,15 @@ def main() -> None:
                                                       kin_w=kin_f.sz_w() + 1))
         run(["cc", "-std=c99", "-O2", "-o", str(out / "harness"), str(out / "harness.c"),
              str(out / "panda_reach.c"), str(kin_c), "-lm"])
-        t_pol, t_kin = map(float, run([str(out / "harness")]).stdout.split()[:2])
-        t_pin = pinocchio_time(tree, tmp)
+        pin_exe = pinocchio_build(tree, tmp)
+        samples = []
+        for _ in range(5):  # alternate the programs so that machine noise hits all alike
+            t_pol, t_kin = map(float, run([str(out / "harness")]).stdout.split()[:2])
+            samples.append((t_pol, t_kin, float(run([str(pin_exe)]).stdout.split()[0])))
+        t_pol, t_kin, t_pin = (statistics.median(s[i] for s in samples) for i in range(3))
         print(f"\nPanda example ({tree.robot.dof} dof, 3 control points, "
               f"{tree.compile(native=False).functions['policy'].n_instructions()} instructions),"
-              f" median of {ROUNDS} rounds x {CALLS} calls:")
+              f" median of 5 runs of {ROUNDS} rounds x {CALLS} calls, programs alternated:")
         print(f"  whole policy, exported C (-O2):                   {t_pol:8.1f} ns")
         print(f"  kinematics alone (3 points + Jacobians), same route: {t_kin:5.1f} ns")
         print(f"  Pinocchio C++ FK + joint Jacobians + 3 frame J (-O3): {t_pin:4.1f} ns")
@@ -249,14 +252,14 @@ def main() -> None:
 
         counts = [1, 2, 4, 8, 16] if quick else [1, 2, 4, 8, 16, 32, 64]
         print("\nsphere obstacles (each seen by the 3 control points: 3 nodes + 3 leaves):")
-        print("  obstacles  leaves  instructions  export s  gcc s   ns/call")
+        print("  obstacles  leaves  SX instr.  export s  gcc s   ns/call")
         rows = []
         for k in counts:
             t = build_tree(load_spec_text(obstacle_spec(k), "obs.yaml", ROOT / "examples"))
             n_instr = t.compile(native=False).functions["policy"].n_instructions()
             te, tg, ns, _ = export_and_build(t, tmp)
             rows.append((k, len(t.leaves), n_instr, te, tg, ns))
-            print(f"  {k:9d}  {len(t.leaves):6d}  {n_instr:12d}  {te:8.2f}  {tg:5.2f}  {ns:8.1f}")
+            print(f"  {k:9d}  {len(t.leaves):6d}  {n_instr:9d}  {te:8.2f}  {tg:5.2f}  {ns:8.1f}")
         ks = np.array([r[0] for r in rows], float)
         for col, label in ((5, "ns per call"), (4, "gcc s"), (2, "instructions")):
             ys = np.array([r[col] for r in rows], float)

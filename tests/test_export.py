@@ -8,8 +8,8 @@ import subprocess
 
 import numpy as np
 import pytest
-
 from conftest import EXAMPLES, ROOT
+
 from treespec import load
 from treespec.cli import cli
 from treespec.codegen import STRICT_FLAGS
@@ -67,15 +67,19 @@ def test_export_builds_strictly_and_matches_python(exported, rng):
     c = Exported(build_shared(out, tree.name), tree.name, tree.robot.dof)
     P = tree.params.defaults
     Q = rng.uniform(tree.robot.lower + 0.05, tree.robot.upper - 0.05, size=(1000, tree.robot.dof))
-    expected = policy.batch(Q)
+    # the same graph evaluated by CasADi's virtual machine, and the single SX graph of the tree
+    expected = np.asarray(policy.functions["c_policy"].map(len(Q))(Q.T, P)).T
+    reference = policy.batch(Q)
     worst = 0.0
-    for q, want in zip(Q, expected, strict=True):
+    for q, want, ref in zip(Q, expected, reference, strict=True):
         rc, got = c(q, P)
         assert rc == 0
         worst = max(worst, np.abs(got - want).max())
+        assert np.linalg.norm(got - ref) <= 1e-10 * np.linalg.norm(ref)
     assert worst <= 1e-12
     rc, got = c(Q[0])  # NULL params: the defaults
     assert rc == 0 and np.abs(got - expected[0]).max() <= 1e-12
+    assert policy.functions["c_policy"].name() == f"{tree.name}_casadi_policy"
     phi = np.zeros(1)
     q0 = np.ascontiguousarray(Q[0])
     assert c.potential(q0.ctypes.data, None, phi.ctypes.data, ctypes.addressof(c.ws)) == 0

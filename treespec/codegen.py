@@ -53,18 +53,14 @@ def _double_list(values) -> str:
 
 
 def _casadi_source(name: str, functions: dict[str, ca.Function]) -> tuple[str, dict]:
-    """CasADi's C for policy and potential, renamed ``<name>_casadi_<role>``, and sizes."""
-    q = ca.SX.sym("q", functions["policy"].size1_in(0))
-    P = ca.SX.sym("params", functions["policy"].size1_in(1))
-    renamed = [ca.Function(f"{name}_casadi_{role}", [q, P], [functions[role](q, P)],
-                           ["q", "params"], ["out"], {"cse": True})
-               for role in ("policy", "potential")]
-    sizes = {k: max(getattr(f, f"sz_{k}")() for f in renamed) for k in ("arg", "res", "iw", "w")}
+    """CasADi's C for ``<name>_casadi_policy`` and ``_potential`` (blocks.py), and sizes."""
+    deployed = [functions["c_policy"], functions["c_potential"]]
+    sizes = {k: max(getattr(f, f"sz_{k}")() for f in deployed) for k in ("arg", "res", "iw", "w")}
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "with_export": False,
                                             "casadi_real": "double",
                                             "casadi_int": "long long int"})
-        for f in renamed:
+        for f in deployed:
             cg.add(f)
         src = Path(cg.generate(tmp + "/")).read_text()
     return _mark_parameters_used(src), sizes

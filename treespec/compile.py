@@ -106,15 +106,19 @@ class CompiledFunctions:
     potential: ca.Function  # (q, params) -> Phi_r
     tasks: dict[str, ca.Function]  # node -> (q, params) -> (z, J)
     leaves: dict[str, ca.Function]  # leaf -> (q, params) -> (p, M) pulled back to the root
+    deploy: dict[str, ca.Function]  # c_policy, c_potential: bounded SX blocks in MX (blocks.py)
 
     def all(self) -> dict[str, ca.Function]:
         out = {"policy": self.policy, "terms": self.terms, "potential": self.potential}
         out.update({f"task_{n}": f for n, f in self.tasks.items()})
         out.update({f"leaf_{n}": f for n, f in self.leaves.items()})
+        out.update(self.deploy)
         return out
 
 
 def compile_functions(tree: Tree) -> CompiledFunctions:
+    from .blocks import deploy_functions
+
     g = build_graph(tree)
     name, ins, names = tree.name, [g.q, g.P], ["q", "params"]
 
@@ -133,4 +137,5 @@ def compile_functions(tree: Tree) -> CompiledFunctions:
         potential=fn("potential", [g.potential], ["phi"]),
         tasks=tasks,
         leaves=leaves,
+        deploy=deploy_functions(tree),
     )

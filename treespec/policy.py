@@ -37,7 +37,7 @@ class Policy:
         self.dof = len(self.joint_names)
         self._native = None
         if native:
-            self._native = _load_native(functions["policy"], self.dof, params.size)
+            self._native = _load_native(functions["c_policy"], self.dof, params.size)
         self._native_has_defaults = False  # whether its parameter buffer holds the defaults
         self._maps: dict[int, ca.Function] = {}
 

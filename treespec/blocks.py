@@ -1,0 +1,141 @@
+"""The deployable policy: one MX graph over bounded SX blocks.
+
+A single SX graph of a large tree generates one huge C function whose gcc
+time grows faster than its size (64 sphere obstacles: 13k instructions, 9 s).
+For deployment the tree is therefore cut into SX functions of bounded size,
+composed in an MX graph:
+
+    kin(q, P)              -> z_c, J_c   for every frame node c (one kinematic chain)
+    block_b(q, P, z_c, J_c) -> p_r, M_r, Phi   for a group of at most LEAVES_PER_BLOCK leaves
+    resolve(M_r, p_r)      -> qd = (M_r + eps_r I)^-1 p_r
+
+Inside a block the forward pass runs from the block's anchors (frame nodes or
+the root) to its leaves and the backward pass back to the anchors, edge by
+edge, then to the root through J_c. Each piece is straight-line SX code of
+bounded size, so the generated C and its compile time grow linearly with the
+number of leaves, and the MX glue adds a handful of calls and sums. A tree
+that fits in one block is expanded into a single SX function instead, which
+saves the calls (about 15% of the Panda example's 0.7 us).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from .compile import SX_OPTS, cholesky_solve
+from .tree import Tree
+
+LEAVES_PER_BLOCK = 12
+
+
+def anchor(tree: Tree, node: str) -> str:
+    """The frame node (map from q) above ``node``, or 'root' when its chain has none."""
+    while node != "root":
+        n = tree.nodes[node]
+        if n.edge.from_config:
+            return node
+        node = n.parent_name
+    return "root"
+
+
+def _chain(tree: Tree, node: str, stop: str) -> list[str]:
+    """Nodes from ``node`` up to (excluding) ``stop``."""
+    out = []
+    while node != stop:
+        out.append(node)
+        node = tree.nodes[node].parent_name
+    return out
+
+
+def partition(tree: Tree, size: int = LEAVES_PER_BLOCK) -> list[list[str]]:
+    """Leaves in tree order (anchors' subtrees together), in groups of at most ``size``."""
+    order = {n: i for i, n in enumerate(tree.nodes)}
+    leaves = sorted(tree.leaves, key=lambda k: (order[anchor(tree, tree.leaves[k].node)],
+                                                order[tree.leaves[k].node]))
+    return [leaves[i:i + size] for i in range(0, len(leaves), size)]
+
+
+def _kinematics(tree: Tree, anchors: list[str]) -> ca.Function:
+    q = ca.SX.sym("q", tree.robot.dof)
+    P = ca.SX.sym("params", tree.params.size)
+    kin = tree.robot.kinematics(q)
+    outs = []
+    for c in anchors:
+        z, J = tree.nodes[c].edge.forward_config(kin, P)
+        outs += [z, ca.densify(J)]
+    return ca.Function(f"{tree.name}_kin", [q, P], outs, SX_OPTS)
+
+
+def _block(tree: Tree, index: int, leaves: list[str], anchors: list[str]) -> ca.Function:
+    dof = tree.robot.dof
+    q = ca.SX.sym("q", dof)
+    P = ca.SX.sym("params", tree.params.size)
+    z = {"root": q}
+    J_anchor = {"root": ca.SX.eye(dof)}
+    inputs = [q, P]
+    for c in anchors:
+        z[c] = ca.SX.sym(f"z_{c}", tree.nodes[c].dim)
+        J_anchor[c] = ca.SX.sym(f"J_{c}", tree.nodes[c].dim, dof)
+        inputs += [z[c], J_anchor[c]]
+    needed: set[str] = set()
+    for k in leaves:
+        on = tree.leaves[k].node
+        needed.update(_chain(tree, on, anchor(tree, on)))
+    J_edge = {}
+    for node in tree.task_nodes():  # topological order
+        if node.name in needed:
+            z[node.name], J_edge[node.name] = node.edge.forward(z[node.parent_name], P)
+    p = {n: ca.SX.zeros(tree.nodes[n].dim) for n in (*z, *needed)}
+    M = {n: ca.SX.zeros(tree.nodes[n].dim, tree.nodes[n].dim) for n in p}
+    phi = ca.SX(0)
+    for k in leaves:
+        leaf = tree.leaves[k]
+        pk, Mk, phik = leaf.evaluate(z[leaf.node], P)
+        p[leaf.node] += pk
+        M[leaf.node] += Mk
+        phi += phik
+    for node in reversed(tree.task_nodes()):
+        if node.name in needed:
+            Je = J_edge[node.name]
+            p[node.parent_name] += Je.T @ p[node.name]
+            M[node.parent_name] += Je.T @ M[node.name] @ Je
+    p_r, M_r = p["root"], M["root"]
+    for c in anchors:
+        p_r += J_anchor[c].T @ p[c]
+        M_r += J_anchor[c].T @ M[c] @ J_anchor[c]
+    return ca.Function(f"{tree.name}_block{index}", inputs, [p_r, ca.densify(M_r), phi], SX_OPTS)
+
+
+def deploy_functions(tree: Tree, size: int = LEAVES_PER_BLOCK) -> dict[str, ca.Function]:
+    """MX ``c_policy`` (q, params) -> qd and ``c_potential`` (q, params) -> Phi_r."""
+    groups = partition(tree, size)
+    anchors = sorted({a for g in groups for k in g
+                      if (a := anchor(tree, tree.leaves[k].node)) != "root"},
+                     key=list(tree.nodes).index)
+    kin = _kinematics(tree, anchors)
+    dof = tree.robot.dof
+    q = ca.MX.sym("q", dof)
+    P = ca.MX.sym("params", tree.params.size)
+    called = kin(q, P) if anchors else []
+    kz: list[ca.MX] = [called] if isinstance(called, ca.MX) else list(called)
+    frames = {c: (kz[2 * i], kz[2 * i + 1]) for i, c in enumerate(anchors)}
+    p_r, M_r, phi = ca.MX.zeros(dof), ca.MX.zeros(dof, dof), ca.MX(0)
+    for b, group in enumerate(groups):
+        used = [c for c in anchors if any(anchor(tree, tree.leaves[k].node) == c for k in group)]
+        f = _block(tree, b, group, used)
+        args = [q, P] + [x for c in used for x in frames[c]]
+        pb, Mb, phib = f(*args)
+        p_r, M_r, phi = p_r + pb, M_r + Mb, phi + phib
+    Ms = ca.SX.sym("M", dof, dof)
+    ps = ca.SX.sym("p", dof)
+    resolve = ca.Function(f"{tree.name}_resolve", [Ms, ps],
+                          [cholesky_solve(Ms + tree.regularization * ca.SX.eye(dof), ps)], SX_OPTS)
+    out = {
+        "c_policy": ca.Function(f"{tree.name}_casadi_policy", [q, P], [resolve(M_r, p_r)],
+                                ["q", "params"], ["qd"]),
+        "c_potential": ca.Function(f"{tree.name}_casadi_potential", [q, P], [phi],
+                                   ["q", "params"], ["phi"]),
+    }
+    if len(groups) <= 1:  # small enough for one straight-line SX function: inline the calls
+        out = {role: f.expand() for role, f in out.items()}
+    return out
