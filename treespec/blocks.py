@@ -116,8 +116,10 @@ def deploy_functions(tree: Tree, size: int = LEAVES_PER_BLOCK) -> dict[str, ca.F
     dof = tree.robot.dof
     q = ca.MX.sym("q", dof)
     P = ca.MX.sym("params", tree.params.size)
-    called = kin(q, P) if anchors else []
-    kz: list[ca.MX] = [called] if isinstance(called, ca.MX) else list(called)
+    kz: list[ca.MX] = []
+    if anchors:
+        called = kin(q, P)
+        kz = [called] if isinstance(called, ca.MX) else list(called)
     frames = {c: (kz[2 * i], kz[2 * i + 1]) for i, c in enumerate(anchors)}
     p_r, M_r, phi = ca.MX.zeros(dof), ca.MX.zeros(dof, dof), ca.MX(0)
     for b, group in enumerate(groups):
