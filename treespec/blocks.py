@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .compile import SX_OPTS, cholesky_solve
+from .compile import SX_OPTS, has_learned, kinematics_function, resolve_function
 from .tree import Tree
 
 LEAVES_PER_BLOCK = 12
@@ -48,34 +48,30 @@ def _chain(tree: Tree, node: str, stop: str) -> list[str]:
 
 
 def partition(tree: Tree, size: int = LEAVES_PER_BLOCK) -> list[list[str]]:
-    """Leaves in tree order (anchors' subtrees together), in groups of at most ``size``."""
+    """Leaves in tree order (anchors' subtrees together), in groups of at most ``size``.
+
+    Each learned leaf is a group of its own (an MX block: its code is loops over
+    its weights, not unrolled).
+    """
     order = {n: i for i, n in enumerate(tree.nodes)}
     leaves = sorted(tree.leaves, key=lambda k: (order[anchor(tree, tree.leaves[k].node)],
                                                 order[tree.leaves[k].node]))
-    return [leaves[i:i + size] for i in range(0, len(leaves), size)]
-
-
-def _kinematics(tree: Tree, anchors: list[str]) -> ca.Function:
-    q = ca.SX.sym("q", tree.robot.dof)
-    P = ca.SX.sym("params", tree.params.size)
-    kin = tree.robot.kinematics(q)
-    outs = []
-    for c in anchors:
-        z, J = tree.nodes[c].edge.forward_config(kin, P)
-        outs += [z, ca.densify(J)]
-    return ca.Function(f"{tree.name}_kin", [q, P], outs, SX_OPTS)
+    fixed = [k for k in leaves if not tree.leaves[k].learnable]
+    groups = [fixed[i:i + size] for i in range(0, len(fixed), size)]
+    return groups + [[k] for k in leaves if tree.leaves[k].learnable]
 
 
 def _block(tree: Tree, index: int, leaves: list[str], anchors: list[str]) -> ca.Function:
     dof = tree.robot.dof
-    q = ca.SX.sym("q", dof)
-    P = ca.SX.sym("params", tree.params.size)
+    sym = ca.MX if any(tree.leaves[k].learnable for k in leaves) else ca.SX
+    q = sym.sym("q", dof)
+    P = sym.sym("params", tree.params.size)
     z = {"root": q}
-    J_anchor = {"root": ca.SX.eye(dof)}
+    J_anchor = {"root": sym.eye(dof)}
     inputs = [q, P]
     for c in anchors:
-        z[c] = ca.SX.sym(f"z_{c}", tree.nodes[c].dim)
-        J_anchor[c] = ca.SX.sym(f"J_{c}", tree.nodes[c].dim, dof)
+        z[c] = sym.sym(f"z_{c}", tree.nodes[c].dim)
+        J_anchor[c] = sym.sym(f"J_{c}", tree.nodes[c].dim, dof)
         inputs += [z[c], J_anchor[c]]
     needed: set[str] = set()
     for k in leaves:
@@ -85,9 +81,9 @@ def _block(tree: Tree, index: int, leaves: list[str], anchors: list[str]) -> ca.
     for node in tree.task_nodes():  # topological order
         if node.name in needed:
             z[node.name], J_edge[node.name] = node.edge.forward(z[node.parent_name], P)
-    p = {n: ca.SX.zeros(tree.nodes[n].dim) for n in (*z, *needed)}
-    M = {n: ca.SX.zeros(tree.nodes[n].dim, tree.nodes[n].dim) for n in p}
-    phi = ca.SX(0)
+    p = {n: sym.zeros(tree.nodes[n].dim) for n in (*z, *needed)}
+    M = {n: sym.zeros(tree.nodes[n].dim, tree.nodes[n].dim) for n in p}
+    phi = sym(0)
     for k in leaves:
         leaf = tree.leaves[k]
         pk, Mk, phik = leaf.evaluate(z[leaf.node], P)
@@ -103,7 +99,8 @@ def _block(tree: Tree, index: int, leaves: list[str], anchors: list[str]) -> ca.
     for c in anchors:
         p_r += J_anchor[c].T @ p[c]
         M_r += J_anchor[c].T @ M[c] @ J_anchor[c]
-    return ca.Function(f"{tree.name}_block{index}", inputs, [p_r, ca.densify(M_r), phi], SX_OPTS)
+    opts = SX_OPTS if sym is ca.SX else {}
+    return ca.Function(f"{tree.name}_block{index}", inputs, [p_r, ca.densify(M_r), phi], opts)
 
 
 def deploy_functions(tree: Tree, size: int = LEAVES_PER_BLOCK) -> dict[str, ca.Function]:
@@ -112,7 +109,7 @@ def deploy_functions(tree: Tree, size: int = LEAVES_PER_BLOCK) -> dict[str, ca.F
     anchors = sorted({a for g in groups for k in g
                       if (a := anchor(tree, tree.leaves[k].node)) != "root"},
                      key=list(tree.nodes).index)
-    kin = _kinematics(tree, anchors)
+    kin = kinematics_function(tree, anchors)
     dof = tree.robot.dof
     q = ca.MX.sym("q", dof)
     P = ca.MX.sym("params", tree.params.size)
@@ -128,16 +125,13 @@ def deploy_functions(tree: Tree, size: int = LEAVES_PER_BLOCK) -> dict[str, ca.F
         args = [q, P] + [x for c in used for x in frames[c]]
         pb, Mb, phib = f(*args)
         p_r, M_r, phi = p_r + pb, M_r + Mb, phi + phib
-    Ms = ca.SX.sym("M", dof, dof)
-    ps = ca.SX.sym("p", dof)
-    resolve = ca.Function(f"{tree.name}_resolve", [Ms, ps],
-                          [cholesky_solve(Ms + tree.regularization * ca.SX.eye(dof), ps)], SX_OPTS)
+    resolve = resolve_function(tree)
     out = {
         "c_policy": ca.Function(f"{tree.name}_casadi_policy", [q, P], [resolve(M_r, p_r)],
                                 ["q", "params"], ["qd"]),
         "c_potential": ca.Function(f"{tree.name}_casadi_potential", [q, P], [phi],
                                    ["q", "params"], ["phi"]),
     }
-    if len(groups) <= 1:  # small enough for one straight-line SX function: inline the calls
+    if len(groups) <= 1 and not has_learned(tree):  # one straight-line SX function: inline calls
         out = {role: f.expand() for role, f in out.items()}
     return out

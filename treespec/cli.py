@@ -84,12 +84,14 @@ def info(spec: Path) -> None:
               required=True, help="directory to write the saved policy to")
 @click.option("--target", type=click.Choice(["casadi", "c"]), default="casadi", show_default=True,
               help="casadi: serialized CasADi functions; c: C99 source, header and build files")
+@click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="trained weights (treespec train) to bake into the policy")
 @reports_errors
-def compile_cmd(spec: Path, out: Path, target: str) -> None:
+def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None) -> None:
     """Compile SPEC and write the policy to OUT (with manifest.json)."""
     from .tree import load
 
-    policy = load(spec).compile(native=False)
+    policy = load(spec).compile(weights=weights, native=False)
     if target == "casadi":
         policy.save(out)
         click.echo(f"wrote {out}/ ({len(policy.functions)} CasADi functions, manifest.json)")
@@ -98,6 +100,45 @@ def compile_cmd(spec: Path, out: Path, target: str) -> None:
     click.echo(f"wrote {out}/: " + ", ".join(p.name for p in result.files))
     for message in result.messages:
         click.echo(message)
+
+
+@cli.command()
+@spec_arg
+@click.option("--demos", type=click.Path(path_type=Path), default=None,
+              help="an .npz file or a folder of CSV files (default: the spec's train.demos)")
+@click.option("--mode", type=click.Choice(["end_to_end", "independent", "single_link",
+                                           "joint_space"]), default=None)
+@click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
+              required=True)
+@click.option("--epochs", type=int, default=None)
+@click.option("--batch-size", type=int, default=None)
+@click.option("--lr", type=float, default=None)
+@click.option("--weight-decay", type=float, default=None)
+@click.option("--seed", type=int, default=None)
+@click.option("--single-link", default=None, help="the learned leaf of single_link mode")
+@click.option("--device", default="cpu", show_default=True, help="cpu, or cuda when available")
+@reports_errors
+def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, batch_size, lr,
+          weight_decay, seed, single_link, device) -> None:
+    """Train SPEC's learned leaves on demonstrations; write OUT/weights.safetensors."""
+    from .tree import load
+
+    tree = load(spec)
+    from .learn.train import TrainConfig
+    from .learn.train import train as run_train
+
+    config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs,
+                                   batch_size=batch_size, lr=lr, weight_decay=weight_decay,
+                                   seed=seed, single_link=single_link, device=device)
+    path = demos or (tree.source.base_dir / tree.source.spec.train.demos
+                     if tree.source.spec.train.demos else None)
+    if path is None:
+        raise TreespecError("no demonstrations: give --demos or set train.demos in the spec")
+    result = run_train(tree, path, out, config)
+    click.echo(f"{result.mode}: {len(result.history)} epochs on {result.states} states in "
+               f"{result.seconds:.1f} s; loss {result.first_loss:.4g} -> best validation "
+               f"{result.best_validation:.4g} (epoch {result.best_epoch})")
+    click.echo(f"wrote {result.weights}, {out / 'loss.csv'}")
 
 
 @cli.command()

@@ -55,33 +55,74 @@ def cholesky_solve(A: ca.SX, b: ca.SX) -> ca.SX:
     return ca.vertcat(*[x[i] for i in range(n)])
 
 
-def forward(tree: Tree, q: ca.SX, P: ca.SX) -> tuple[dict, dict]:
-    """Coordinates of every node and the Jacobian of every edge."""
+def frame_nodes(tree: Tree) -> list[str]:
+    return [n.name for n in tree.task_nodes() if n.edge.from_config]
+
+
+def kinematics_function(tree: Tree, frames: list[str]) -> ca.Function:
+    """SX (q, params) -> z_c, J_c (dense) for the given frame nodes: one shared chain."""
+    q = ca.SX.sym("q", tree.robot.dof)
+    P = ca.SX.sym("params", tree.params.size)
     kin = tree.robot.kinematics(q)
+    outs = []
+    for c in frames:
+        z, J = tree.nodes[c].edge.forward_config(kin, P)
+        outs += [z, ca.densify(J)]
+    return ca.Function(f"{tree.name}_kin", [q, P], outs, SX_OPTS)
+
+
+def resolve_function(tree: Tree) -> ca.Function:
+    """SX (M_r, p_r) -> qd = (M_r + eps_r I)^-1 p_r."""
+    d = tree.robot.dof
+    M, p = ca.SX.sym("M", d, d), ca.SX.sym("p", d)
+    return ca.Function(f"{tree.name}_resolve", [M, p],
+                       [cholesky_solve(M + tree.regularization * ca.SX.eye(d), p)], SX_OPTS)
+
+
+def forward(tree: Tree, q, P) -> tuple[dict, dict]:
+    """Coordinates of every node and the Jacobian of every edge (SX or MX inputs)."""
     z, J_edge = {"root": q}, {}
+    frames = frame_nodes(tree)
+    if isinstance(q, ca.MX) and frames:
+        out = kinematics_function(tree, frames)(q, P)
+        out = [out] if isinstance(out, ca.MX) else list(out)
+        for i, c in enumerate(frames):
+            z[c], J_edge[c] = out[2 * i], out[2 * i + 1]
+    elif frames:
+        kin = tree.robot.kinematics(q)
+        for c in frames:
+            z[c], J_edge[c] = tree.nodes[c].edge.forward_config(kin, P)
     for node in tree.task_nodes():
-        if node.edge.from_config:
-            z[node.name], J_edge[node.name] = node.edge.forward_config(kin, P)
-        else:
+        if not node.edge.from_config:
             z[node.name], J_edge[node.name] = node.edge.forward(z[node.parent_name], P)
     return z, J_edge
 
 
-def task_jacobians(tree: Tree, J_edge: dict[str, ca.SX]) -> dict[str, ca.SX]:
-    """Each node's Jacobian with respect to q, chained along the edges."""
-    J = {"root": ca.SX.eye(tree.robot.dof)}
+def task_jacobians(tree: Tree, J_edge: dict, sym=ca.SX) -> dict:
+    """Each node's Jacobian with respect to q, chained along the edges (``sym``: SX or MX)."""
+    J = {"root": sym.eye(tree.robot.dof)}
     for node in tree.task_nodes():
         J[node.name] = J_edge[node.name] @ J[node.parent_name]
     return J
 
 
-def build_graph(tree: Tree) -> Graph:
-    q = ca.SX.sym("q", tree.robot.dof)
-    P = ca.SX.sym("params", tree.params.size)
+def has_learned(tree: Tree) -> bool:
+    return any(leaf.learnable for leaf in tree.leaves.values())
+
+
+def build_graph(tree: Tree, fixed_only: bool = False) -> Graph:
+    """The whole tree as one graph: SX, or MX when learned leaves (compact MX code) are in it.
+
+    ``fixed_only`` leaves the learned leaves out (the terms training holds fixed).
+    """
+    sym = ca.MX if has_learned(tree) and not fixed_only else ca.SX
+    q = sym.sym("q", tree.robot.dof)
+    P = sym.sym("params", tree.params.size)
     z, J_edge = forward(tree, q, P)
-    terms = {name: leaf.evaluate(z[leaf.node], P) for name, leaf in tree.leaves.items()}
-    p = {n: ca.SX.zeros(node.dim) for n, node in tree.nodes.items()}
-    M = {n: ca.SX.zeros(node.dim, node.dim) for n, node in tree.nodes.items()}
+    terms = {name: leaf.evaluate(z[leaf.node], P) for name, leaf in tree.leaves.items()
+             if not (fixed_only and leaf.learnable)}
+    p = {n: sym.zeros(node.dim) for n, node in tree.nodes.items()}
+    M = {n: sym.zeros(node.dim, node.dim) for n, node in tree.nodes.items()}
     for name, (pk, Mk, _) in terms.items():
         on = tree.leaves[name].node
         p[on] += pk
@@ -91,10 +132,26 @@ def build_graph(tree: Tree) -> Graph:
         p[node.parent_name] += Je.T @ p[node.name]
         M[node.parent_name] += Je.T @ M[node.name] @ Je
     M_r, p_r = M["root"], p["root"]
-    d = tree.robot.dof
-    qd = cholesky_solve(M_r + tree.regularization * ca.SX.eye(d), p_r)
-    phi = sum((t[2] for t in terms.values()), ca.SX(0))
+    if sym is ca.SX:
+        qd = cholesky_solve(M_r + tree.regularization * ca.SX.eye(tree.robot.dof), p_r)
+    else:
+        qd = resolve_function(tree)(M_r, p_r)
+    phi = sum((t[2] for t in terms.values()), sym(0))
     return Graph(q, P, z, J_edge, terms, M_r, p_r, phi, qd)
+
+
+def training_function(tree: Tree) -> ca.Function:
+    """SX (q, params) -> M_fixed, p_fixed, then z_k, J_k of every learned leaf's node.
+
+    Everything a training step needs that does not depend on the learned weights.
+    """
+    g = build_graph(tree, fixed_only=True)
+    J = task_jacobians(tree, g.J_edge, type(g.q))
+    nodes = [leaf.node for leaf in tree.leaves.values() if leaf.learnable]
+    outs = [ca.densify(g.M_root), g.p_root]
+    for n in nodes:
+        outs += [g.z[n], ca.densify(J[n])]
+    return ca.Function(f"{tree.name}_training", [g.q, g.P], outs, SX_OPTS)
 
 
 @dataclass
@@ -123,9 +180,10 @@ def compile_functions(tree: Tree) -> CompiledFunctions:
     name, ins, names = tree.name, [g.q, g.P], ["q", "params"]
 
     def fn(what, outs, onames):
-        return ca.Function(f"{name}_{what}", ins, outs, names, onames, SX_OPTS)
+        opts = SX_OPTS if isinstance(g.q, ca.SX) else {}
+        return ca.Function(f"{name}_{what}", ins, outs, names, onames, opts)
 
-    J = task_jacobians(tree, g.J_edge)
+    J = task_jacobians(tree, g.J_edge, type(g.q))
     tasks = {n: fn(f"task_{n}", [g.z[n], J[n]], ["z", "J"]) for n in tree.nodes}
     leaves = {}
     for lname, (pk, Mk, _) in g.leaf_terms.items():

@@ -7,7 +7,8 @@ references. Past it, the compiler trusts the IR.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import copy
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from .errors import SpecError, TreespecError, did_you_mean
@@ -59,11 +60,27 @@ class Tree:
         """Every node but the root, parents before children."""
         return [n for n in self.nodes.values() if n.parent is not None]
 
-    def compile(self, **options):
-        """Compile into a callable :class:`~treespec.policy.Policy`."""
+    def compile(self, weights: str | Path | None = None, native: bool = True):
+        """Compile into a callable :class:`~treespec.policy.Policy`.
+
+        ``weights``: a file written by ``treespec train``; its learned weights
+        are baked into the CasADi graph as constants (no torch at run time).
+        """
         from .policy import Policy
 
-        return Policy.from_tree(self, **options)
+        if weights is None:
+            return Policy.from_tree(self, native=native)
+        from .weights import apply_weights, load_weights
+
+        tree = self.copy()
+        apply_weights(tree, load_weights(weights), weights)
+        return Policy.from_tree(tree, native=native)
+
+    def copy(self) -> Tree:
+        """A copy whose leaves and node lists can change without touching this tree."""
+        nodes = {n: replace(node, children=list(node.children), leaves=list(node.leaves))
+                 for n, node in self.nodes.items()}
+        return replace(self, nodes=nodes, leaves={k: copy.copy(v) for k, v in self.leaves.items()})
 
     def summary(self) -> str:
         lines = [f"policy '{self.name}': robot {self.robot.summary()}",

@@ -5,6 +5,7 @@ from __future__ import annotations
 from .attractor import Attractor
 from .base import Leaf, LeafContext
 from .joint_limits import JointLimits
+from .learned import Learned
 from .obstacle import Obstacle
 from .posture import Posture
 from .regularizer import Regularizer
@@ -15,6 +16,7 @@ LEAVES: dict[str, type[Leaf]] = {
     "joint_limits": JointLimits,
     "posture": Posture,
     "regularizer": Regularizer,
+    "learned": Learned,
 }
 
 __all__ = ["LEAVES", "Leaf", "LeafContext"]

@@ -183,10 +183,47 @@ class RegularizerLeaf(Model):
     metric: Positive = 0.1
 
 
+class LearnedLeaf(Model):
+    """A learnable leaf (paper IV.B): a latent diffeomorphism and a latent metric."""
+
+    type: Literal["learned"]
+    node: str
+    goal: VectorOrRef
+    layers: Annotated[int, Field(ge=1, le=64)] = 10
+    features: Annotated[int, Field(ge=1, le=4096)] = 200
+    length_scale: Positive = 0.45
+    hidden: list[Annotated[int, Field(ge=1, le=4096)]] = Field(default_factory=lambda: [128, 64],
+                                                                min_length=1)
+    metric_eps: Positive = 1.0e-3
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
 LeafSpec = Annotated[
-    AttractorLeaf | ObstacleLeaf | JointLimitsLeaf | PostureLeaf | RegularizerLeaf,
+    AttractorLeaf | ObstacleLeaf | JointLimitsLeaf | PostureLeaf | RegularizerLeaf | LearnedLeaf,
     Field(discriminator="type"),
 ]
+
+
+class TrainSpec(Model):
+    """Defaults of ``treespec train``; every field can be overridden on the command line."""
+
+    demos: str | None = Field(None, description="an .npz file or a folder of CSV files, "
+                              "relative to the spec")
+    mode: Literal["end_to_end", "independent", "single_link", "joint_space"] = "end_to_end"
+    single_link: str | None = Field(None, description="the learned leaf of single_link mode")
+    weights: dict[str, Positive] = Field(default_factory=dict,
+                                         description="lambda_k by task node; default 1")
+    epochs: Annotated[int, Field(ge=1)] = 200
+    batch_size: Annotated[int, Field(ge=1)] = 256
+    lr: Positive = 1.0e-4
+    weight_decay: NonNegative = 1.0e-8
+    validation: Annotated[float, Field(ge=0, lt=1)] = 0.1
+    patience: Annotated[int, Field(ge=1)] = 50
+    seed: Annotated[int, Field(ge=0)] = 0
+    savgol_window: Annotated[int, Field(ge=3)] = 9
+    savgol_order: Annotated[int, Field(ge=1)] = 3
+    hidden: list[Annotated[int, Field(ge=1)]] = Field(default_factory=lambda: [256, 256],
+                                                      description="joint_space MLP layers")
 
 
 # --------------------------------------------------------------------- spec
@@ -200,3 +237,4 @@ class Spec(Model):
     root: RootSpec = Field(default_factory=RootSpec)
     nodes: dict[Name, NodeSpec] = Field(default_factory=dict)
     leaves: dict[Name, LeafSpec] = Field(min_length=1)
+    train: TrainSpec = Field(default_factory=TrainSpec)

@@ -1,0 +1,62 @@
+"""The ``joint_space`` baseline: behaviour cloning of qd = f(q) by a plain MLP (paper eq. 8).
+
+Not stable by construction; a baseline to show the difference. After training
+it runs without torch (numpy), with the policy interface used by rollouts.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from ..weights import Weights, load_weights
+
+
+def build_mlp(dof: int, hidden: list[int], seed: int):
+    import torch
+    from torch import nn
+
+    torch.manual_seed(seed)
+    sizes = [dof, *hidden, dof]
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1], dtype=torch.float64))
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+def mlp_weights(mlp) -> dict[str, np.ndarray]:
+    linear = [m for m in mlp if hasattr(m, "weight")]
+    out = {}
+    for i, m in enumerate(linear):
+        out[f"mlp.W{i}"] = m.weight.detach().cpu().numpy().copy()
+        out[f"mlp.b{i}"] = m.bias.detach().cpu().numpy().copy()
+    return out
+
+
+class JointSpacePolicy:
+    """qd = mlp(q), numpy; ``__call__`` (dof,) and ``batch`` (N, dof)."""
+
+    def __init__(self, weights: Weights):
+        n = len([k for k in weights.arrays if k.startswith("mlp.W")])
+        self.layers = [(weights.arrays[f"mlp.W{i}"], weights.arrays[f"mlp.b{i}"])
+                       for i in range(n)]
+        self.joint_names = json.loads(weights.extra.get("joint_names", "[]"))
+        self.dof = self.layers[0][0].shape[1]
+
+    def batch(self, Q) -> np.ndarray:
+        h = np.atleast_2d(np.asarray(Q, dtype=float))
+        for i, (W, b) in enumerate(self.layers):
+            h = h @ W.T + b
+            if i < len(self.layers) - 1:
+                h = np.maximum(h, 0.0)
+        return h
+
+    def __call__(self, q) -> np.ndarray:
+        return self.batch(q)[0]
+
+
+def load_joint_space(path) -> JointSpacePolicy:
+    return JointSpacePolicy(load_weights(path))

@@ -1,0 +1,177 @@
+"""Torch modules of the learnable leaf, batched, float64, with analytic Jacobians.
+
+They mirror :mod:`treespec.leaves.learned` (same formulas, same weight names)
+and are built from, and exported to, the same arrays. Shapes: a batch of B
+points z (B, n); Jacobians (B, n, n); metrics (B, n, n).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from torch import nn
+
+from ..leaves.learned import FIXED, layout, split
+
+DTYPE = torch.float64
+
+
+class CouplingChain(nn.Module):
+    """w = phi(z): ``layers`` coupling layers (n >= 2) or monotone scalar layers (n = 1)."""
+
+    def __init__(self, spec, n: int, weights: dict[str, np.ndarray]):
+        super().__init__()
+        self.n, self.layers, self.D = n, spec.layers, spec.features
+        self.params = nn.ParameterDict()
+        for key in layout(spec, n):
+            if key.startswith("chain."):
+                value = torch.as_tensor(weights[key], dtype=DTYPE)
+                name = key[len("chain."):].replace(".", "_")
+                self.params[name] = nn.Parameter(value, requires_grad=key.rsplit(".", 1)[1]
+                                                 not in FIXED)
+
+    def _w(self, m: int, k: str) -> torch.Tensor:
+        return self.params[f"{m}_{k}"]
+
+    def forward(self, z: torch.Tensor, jacobian: bool = True):
+        """(w, J): w (B, n), J = dw/dz (B, n, n) (None when not asked)."""
+        B, n = z.shape
+        y = z
+        J = torch.eye(n, dtype=z.dtype, device=z.device).expand(B, n, n) if jacobian else None
+        for m in range(self.layers):
+            y, Jl = self._scalar(m, y) if n == 1 else self._coupling(m, y, jacobian)
+            if jacobian:
+                J = Jl @ J
+        return y, J
+
+    def _scalar(self, m: int, y):
+        su = nn.functional.softplus(self._w(m, "u"))
+        sv = nn.functional.softplus(self._w(m, "v"))
+        th = torch.tanh(sv * y + self._w(m, "d"))  # (B, K)
+        ea = torch.exp(self._w(m, "a"))
+        out = ea * y + (th * su).sum(-1, keepdim=True)
+        d = ea + ((1 - th**2) * (su * sv)).sum(-1, keepdim=True)
+        return out, d[:, :, None]
+
+    def _coupling(self, m: int, y, jacobian: bool):
+        a, b = split(self.n, m)
+        ya, yb = y[:, a], y[:, b]
+        alpha, beta = self._w(m, "alpha"), self._w(m, "beta")
+        ts, tt = self._w(m, "theta_s"), self._w(m, "theta_t")
+        scale = math.sqrt(2.0 / self.D)
+        arg = ya @ alpha + beta  # (B, D)
+        feat = scale * torch.cos(arg)
+        s, t = feat @ ts, feat @ tt
+        es = torch.exp(s)
+        yb_new = yb * es + t
+        out = torch.empty_like(y)
+        out[:, a], out[:, b] = ya, yb_new
+        if not jacobian:
+            return out, None
+        dfeat = -scale * torch.sin(arg)  # (B, D)
+        # d s / d ya = theta_s^T diag(dfeat) alpha^T  -> (B, nb, na)
+        dfa = dfeat[:, :, None] * alpha.T[None]  # (B, D, na)
+        ds = torch.einsum("dk,bdj->bkj", ts, dfa)
+        dt = torch.einsum("dk,bdj->bkj", tt, dfa)
+        Jl = torch.zeros(y.shape[0], self.n, self.n, dtype=y.dtype, device=y.device)
+        Jl[:, a, a] = 1.0
+        Jl[:, b[0]:b[-1] + 1, a[0]:a[-1] + 1] = (yb * es)[:, :, None] * ds + dt
+        idx = torch.tensor(b, device=y.device)
+        Jl[:, idx, idx] = es
+        return out, Jl
+
+    def inverse(self, w: torch.Tensor, iterations: int = 100) -> torch.Tensor:
+        """z = phi^-1(w): exact for coupling layers, bisection for scalar layers."""
+        y = w
+        for m in reversed(range(self.layers)):
+            y = self._scalar_inverse(m, y, iterations) if self.n == 1 else \
+                self._coupling_inverse(m, y)
+        return y
+
+    def _coupling_inverse(self, m: int, y):
+        a, b = split(self.n, m)
+        ya = y[:, a]
+        feat = math.sqrt(2.0 / self.D) * torch.cos(ya @ self._w(m, "alpha") + self._w(m, "beta"))
+        s, t = feat @ self._w(m, "theta_s"), feat @ self._w(m, "theta_t")
+        out = y.clone()
+        out[:, b] = (y[:, b] - t) * torch.exp(-s)
+        return out
+
+    def _scalar_inverse(self, m: int, y, iterations: int):
+        # f is increasing with slope >= exp(a) and |f(x) - exp(a) x| <= sum softplus(u):
+        # the root lies in [(y - c) / e^a, (y + c) / e^a]
+        ea = torch.exp(self._w(m, "a"))
+        c = nn.functional.softplus(self._w(m, "u")).sum()
+        lo, hi = (y - c) / ea - 1e-9, (y + c) / ea + 1e-9
+        for _ in range(iterations):
+            mid = 0.5 * (lo + hi)
+            above = self._scalar(m, mid)[0] > y
+            hi, lo = torch.where(above, mid, hi), torch.where(above, lo, mid)
+        return 0.5 * (lo + hi)
+
+
+class CholeskyMetric(nn.Module):
+    """M(w) = L L^T: a ReLU MLP trunk, a diagonal head |.| + eps and an off-diagonal head."""
+
+    def __init__(self, spec, n: int, weights: dict[str, np.ndarray]):
+        super().__init__()
+        self.n, self.eps, self.depth = n, spec.metric_eps, len(spec.hidden)
+        self.params = nn.ParameterDict({
+            k[len("metric."):]: nn.Parameter(torch.as_tensor(weights[k], dtype=DTYPE))
+            for k in layout(spec, n) if k.startswith("metric.")})
+        self.rows, self.cols = np.tril_indices(n, -1)
+
+    def factor(self, w: torch.Tensor) -> torch.Tensor:
+        h = w
+        for i in range(self.depth):
+            h = torch.relu(h @ self.params[f"W{i}"].T + self.params[f"b{i}"])
+        diag = torch.abs(h @ self.params["Wd"].T + self.params["bd"]) + self.eps
+        L = torch.diag_embed(diag)
+        if self.n > 1:
+            off = h @ self.params["Wo"].T + self.params["bo"]
+            L = L.clone()
+            L[:, self.rows, self.cols] = off
+        return L
+
+    def forward(self, w: torch.Tensor) -> torch.Tensor:
+        L = self.factor(w)
+        return L @ L.transpose(-1, -2)
+
+
+class LearnedLeafModule(nn.Module):
+    """One learnable leaf: (z, z*) -> (p, M, Phi) on its task node.
+
+    p = -J^T (w - w*) (B, n), M = J^T M_d(w) J (B, n, n), Phi = |w - w*|^2 / 2 (B,).
+    """
+
+    def __init__(self, spec, n: int, weights: dict[str, np.ndarray]):
+        super().__init__()
+        self.spec, self.n = spec, n
+        self.chain = CouplingChain(spec, n, weights)
+        self.metric = CholeskyMetric(spec, n, weights)
+
+    def forward(self, z: torch.Tensor, goal: torch.Tensor):
+        w, J = self.chain(z)
+        w_goal, _ = self.chain(goal.reshape(-1, self.n), jacobian=False)
+        e = w - w_goal
+        Md = self.metric(w)
+        p = -(J.transpose(-1, -2) @ e[:, :, None])[:, :, 0]
+        M = J.transpose(-1, -2) @ Md @ J
+        return p, M, 0.5 * (e**2).sum(-1)
+
+    def velocity(self, z: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """v = M^-1 p on the task node (the independent baselines' prediction)."""
+        p, M, _ = self(z, goal)
+        return torch.linalg.solve(M, p[:, :, None])[:, :, 0]
+
+    def weights(self) -> dict[str, np.ndarray]:
+        """All arrays under their layout names (inverse of the constructor)."""
+        out = {}
+        for k, v in self.chain.params.items():
+            m, name = k.split("_", 1)
+            out[f"chain.{m}.{name}"] = v.detach().cpu().numpy().copy()
+        for k, v in self.metric.params.items():
+            out[f"metric.{k}"] = v.detach().cpu().numpy().copy()
+        return out

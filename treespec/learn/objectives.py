@@ -1,0 +1,55 @@
+"""The training objectives of the four modes, as batched torch functions.
+
+- ``end_to_end`` (paper eq. 12): the whole tree's policy through the resolve,
+  sum_k lambda_k |J_k (qd_demo - pi(q))|^2;
+- ``independent`` (paper eq. 14): each learned leaf alone,
+  sum_k lambda_k |J_k qd_demo - M_k^-1 p_k|^2 on its own node;
+- ``single_link``: as ``independent`` for one leaf;
+- ``joint_space`` (paper eq. 8): |qd_demo - mlp(q)|^2.
+Each returns the mean over the batch.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from .data import TrainingData
+
+
+def policy_velocity(modules: dict[str, nn.Module], data: TrainingData, eps: float) -> torch.Tensor:
+    """qd = (M_fixed + sum_k J_k^T M_k J_k + eps I)^-1 (p_fixed + sum_k J_k^T p_k), (B, d)."""
+    d = data.q.shape[1]
+    M = data.M_fixed + eps * torch.eye(d, dtype=data.q.dtype, device=data.q.device)
+    p = data.p_fixed
+    for k, module in modules.items():
+        pk, Mk, _ = module(data.z[k], data.goals[k])
+        Jk = data.J[k]
+        Jt = Jk.transpose(-1, -2)
+        M = M + Jt @ Mk @ Jk
+        p = p + (Jt @ pk[:, :, None])[:, :, 0]
+    L = torch.linalg.cholesky(M)
+    return torch.cholesky_solve(p[:, :, None], L)[:, :, 0]
+
+
+def task_error(data: TrainingData, k: str, dq: torch.Tensor) -> torch.Tensor:
+    """|J_k dq|^2 per state, (B,)."""
+    return ((data.J[k] @ dq[:, :, None])[:, :, 0] ** 2).sum(-1)
+
+
+def end_to_end_loss(modules, data: TrainingData, eps: float, lam: dict[str, float]):
+    dq = data.qd - policy_velocity(modules, data, eps)
+    return sum(lam[k] * task_error(data, k, dq).mean() for k in modules)
+
+
+def independent_loss(modules, data: TrainingData, eps: float, lam: dict[str, float]):
+    total = 0.0
+    for k, module in modules.items():
+        target = (data.J[k] @ data.qd[:, :, None])[:, :, 0]
+        v = module.velocity(data.z[k], data.goals[k])
+        total = total + lam[k] * ((target - v) ** 2).sum(-1).mean()
+    return total
+
+
+def joint_space_loss(mlp: nn.Module, data: TrainingData):
+    return ((data.qd - mlp(data.q)) ** 2).sum(-1).mean()
