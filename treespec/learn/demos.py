@@ -50,7 +50,8 @@ def _check(name: str, t, q, joints: list[str], robot, locked: set[str]) -> tuple
             raise DemoError(f"{name}: {what} is not finite at row {bad[0][0]}")
     step = np.diff(t)
     if np.any(step <= 0):
-        raise DemoError(f"{name}: time is not strictly increasing at row {int(np.argmax(step <= 0)) + 1}")
+        row = int(np.argmax(step <= 0)) + 1
+        raise DemoError(f"{name}: time is not strictly increasing at row {row}")
     cols = []
     for j in robot.joint_names:
         if j not in joints:

@@ -65,6 +65,7 @@ class TrainResult:
     best_epoch: int
     seconds: float
     states: int
+    initial_loss: float  # validation loss of the initial weights
 
     @property
     def first_loss(self) -> float:
@@ -148,6 +149,7 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
     device = _device(config.device)
+    names = _learned(tree, config)
     if data is None:
         spec_train = tree.source.spec.train
         locked = getattr(tree.source.spec.robot, "locked", {})
@@ -155,7 +157,6 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
                            spec_train.savgol_order)
         data = build_training_data(tree, demos)
     data = data.to(device)
-    names = _learned(tree, config)
     modules = {k: LearnedLeafModule(tree.leaves[k].spec, tree.leaves[k].dim,
                                     tree.leaves[k].weights).to(device) for k in names}
     mlp = build_mlp(tree.robot.dof, config.hidden, config.seed).to(device) \
@@ -166,7 +167,10 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     objective = _objective(config, tree, modules, mlp)
     train_idx, val_idx = _split(len(data), config.validation, rng)
     val_data = data.subset(torch.as_tensor(val_idx if len(val_idx) else train_idx))
-    history, best, best_epoch, best_state = [], np.inf, 0, None
+    with torch.no_grad():
+        initial = float(objective(val_data))
+    history, best, best_epoch = [], np.inf, 0
+    best_state = _weights_file(tree, config, modules, mlp)
     with _progress(config.progress, config.epochs) as bar:
         task = bar.add_task(config.mode, total=config.epochs, loss=float("nan"), val=float("nan"))
         for epoch in range(1, config.epochs + 1):
@@ -178,7 +182,7 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
-                total += float(loss) * len(batch)
+                total += float(loss.detach()) * len(batch)
             with torch.no_grad():
                 val = float(objective(val_data))
             history.append((epoch, total / len(order), val))
@@ -193,7 +197,7 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     weights_path = save_weights(out / "weights.safetensors", best_state)
     _write_curve(out, history)
     return TrainResult(config.mode, weights_path, history, best_epoch,
-                       time.perf_counter() - t_start, len(data))
+                       time.perf_counter() - t_start, len(data), initial)
 
 
 def _write_curve(out: Path, history) -> None:

@@ -1,0 +1,87 @@
+"""The learnable leaf's pieces: bijection, positive metric, analytic Jacobian, torch = CasADi."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+import torch
+
+from treespec.learn.modules import DTYPE, CholeskyMetric, CouplingChain, LearnedLeafModule
+from treespec.leaves.learned import chain, initial_weights, metric_factor
+from treespec.spec.models import LearnedLeaf
+
+
+def random_spec(n, layers=4, features=30, seed=0):
+    return LearnedLeaf(type="learned", node="x", goal=[0.0] * n, layers=layers,
+                       features=features, hidden=[16, 8], seed=seed)
+
+
+def random_weights(spec, n, seed):
+    """Initial weights with every trainable array perturbed, so no layer is the identity."""
+    rng = np.random.default_rng(seed)
+    W = initial_weights(spec, n)
+    for k, v in W.items():
+        if k.rsplit(".", 1)[1] in ("theta_s", "theta_t", "a", "u", "d", "v"):
+            W[k] = v + rng.normal(0.0, 0.4, size=v.shape)
+    return W
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 6])
+def test_chain_is_a_bijection_with_positive_determinant(n):
+    for seed in range(3):
+        spec = random_spec(n, seed=seed)
+        chain_t = CouplingChain(spec, n, random_weights(spec, n, seed))
+        z = torch.as_tensor(np.random.default_rng(seed).normal(size=(64, n)), dtype=DTYPE)
+        w, J = chain_t(z)
+        assert (w - z).abs().max() > 1e-3  # the map is not the identity
+        back = chain_t.inverse(w)
+        assert (back - z).abs().max() <= 1e-9
+        assert torch.all(torch.linalg.det(J) > 0)
+
+
+def test_metric_is_positive_definite():
+    for n in (1, 2, 3, 6):
+        spec = random_spec(n)
+        metric = CholeskyMetric(spec, n, random_weights(spec, n, 1))
+        w = torch.as_tensor(np.random.default_rng(2).normal(scale=3.0, size=(256, n)),
+                            dtype=DTYPE)
+        M = metric(w)
+        assert torch.allclose(M, M.transpose(-1, -2))
+        assert torch.linalg.eigvalsh(M).min() > 0
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 6])
+def test_analytic_jacobian_equals_autograd(n):
+    spec = random_spec(n)
+    chain_t = CouplingChain(spec, n, random_weights(spec, n, 3))
+    z = torch.as_tensor(np.random.default_rng(4).normal(size=(8, n)), dtype=DTYPE)
+    _, J = chain_t(z)
+    for b in range(8):
+        J_ad = torch.autograd.functional.jacobian(lambda x: chain_t(x[None], False)[0][0], z[b])
+        assert (J[b] - J_ad).abs().max() <= 1e-12
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_torch_leaf_equals_casadi_leaf(n):
+    spec = random_spec(n)
+    W = random_weights(spec, n, 5)
+    module = LearnedLeafModule(spec, n, W)
+    rng = np.random.default_rng(6)
+    Z = rng.normal(size=(50, n))
+    goal = rng.normal(size=n)
+    p_t, M_t, phi_t = (x.detach().numpy() for x in
+                       module(torch.as_tensor(Z, dtype=DTYPE), torch.as_tensor(goal, dtype=DTYPE)))
+    z = ca.MX.sym("z", n)
+    w, J = chain(z, W, spec, n)
+    w_goal, _ = chain(ca.MX(ca.DM(goal)), W, spec, n, jacobian=False)
+    L = metric_factor(w, W, spec, n)
+    f = ca.Function("leaf", [z], [-J.T @ (w - w_goal), J.T @ L @ L.T @ J,
+                                  0.5 * ca.sumsqr(w - w_goal)])
+    for i in range(len(Z)):
+        p, M, phi = (np.asarray(x) for x in f(Z[i]))
+        assert np.abs(p.ravel() - p_t[i]).max() <= 1e-10
+        assert np.abs(M - M_t[i]).max() <= 1e-10
+        assert abs(phi.item() - phi_t[i]) <= 1e-10
+    # module.weights() gives back the arrays it was built from
+    assert all(np.array_equal(module.weights()[k], W[k]) for k in W)

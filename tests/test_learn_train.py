@@ -1,0 +1,310 @@
+"""Training: losses fall, trained policies converge and stay stable, files and errors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import torch
+from conftest import ROOT, tree_from_text
+
+from treespec import TreespecError, load
+from treespec.errors import WeightsError
+from treespec.learn import train
+from treespec.learn.data import build_training_data
+from treespec.learn.demos import Demo, DemoError, load_demos, save_demos_npz
+from treespec.learn.joint_space import load_joint_space
+from treespec.learn.modules import LearnedLeafModule
+from treespec.learn.objectives import policy_velocity
+from treespec.learn.train import TrainConfig
+from treespec.rollout import rollout
+from treespec.weights import apply_weights, load_weights
+
+SPIRAL = """
+treespec: 1
+name: spiral
+robot: {dof: 2}
+root: {regularization: 0.0}
+leaves:
+  flow: {node: root, type: learned, goal: [0.0, 0.0], layers: 4, features: 40, hidden: [32, 16]}
+train: {epochs: 150, lr: 5.0e-3, batch_size: 64, patience: 200}
+"""
+
+PANDA = """
+treespec: 1
+name: panda_learn
+robot:
+  urdf: panda
+  joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
+           panda_joint7]
+  locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
+parameters: {target: [0.45, 0.4, 0.3]}
+nodes:
+  hand: {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
+leaves:
+  learned_hand: {node: hand, type: learned, goal: $target, layers: 3, features: 30,
+                 hidden: [32, 16]}
+  reach: {node: hand, type: attractor, goal: $target, metric: 1.0, gain: 1.0}
+  limits: {node: root, type: joint_limits, margin: 0.05}
+train: {epochs: 60, lr: 5.0e-3, batch_size: 128}
+"""
+
+
+def spiral_demos(path):
+    """Curved approaches to the origin: q = s p0 + s (1 - s) R90 p0, s = exp(-1.5 t).
+
+    Starts on a circle; the curves are rotations of each other and never cross
+    (the radius grows monotonically with s), so one stable flow fits them all.
+    """
+    demos = []
+    t = np.linspace(0, 3, 150)
+    s = np.exp(-1.5 * t)[:, None]
+    for a0 in (0.3, 1.9, 3.5, 5.0):
+        p0 = 0.5 * np.array([np.cos(a0), np.sin(a0)])
+        demos.append((t, s * p0 + s * (1 - s) * np.array([-p0[1], p0[0]])))
+    return save_demos_npz(path, ["q0", "q1"], demos), demos
+
+
+def quiet(**kw):
+    return TrainConfig(progress=False, **kw)
+
+
+@pytest.fixture(scope="module")
+def spiral(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("spiral")
+    path, demos = spiral_demos(tmp / "demos.npz")
+    tree = tree_from_text(SPIRAL)
+    config = TrainConfig.from_spec(tree.source.spec, progress=False)
+    result = train(tree, path, tmp / "out", config)
+    return tree, demos, result, tmp
+
+
+def test_2d_training_lowers_loss_and_converges(spiral):
+    tree, demos, result, tmp = spiral
+    assert result.best_validation < result.initial_loss / 100
+    assert (tmp / "out" / "loss.csv").read_text().startswith("epoch,train,validation")
+    assert (tmp / "out" / "loss.png").is_file()
+    policy = tree.compile(weights=result.weights)
+    Q0 = np.array([d[1][0] for d in demos])
+    traj = rollout(policy, Q0, 8.0, 0.01)
+    assert np.linalg.norm(traj[-1], axis=1).max() < 0.01
+    # the trained flow follows the curves: at the demonstrations' mid time within 0.05
+    k = 75
+    step = int(round(demos[0][0][k] / 0.01))
+    mid = [np.linalg.norm(traj[step, i] - d[1][k]) for i, d in enumerate(demos)]
+    assert max(mid) < 0.05
+
+
+def test_trained_potential_never_increases(spiral):
+    tree, demos, result, _ = spiral
+    policy = tree.compile(weights=result.weights)
+    traj = rollout(policy, np.array([d[1][0] for d in demos]), 4.0, 1e-3, method="euler")
+    for i in range(traj.shape[1]):
+        phi = np.array([policy.potential(q) for q in traj[::10, i]])
+        assert np.diff(phi).max() <= 1e-9
+
+
+@pytest.fixture(scope="module")
+def panda(tmp_path_factory):
+    """Demonstrations from the hand-designed Panda example, learned by another tree."""
+    tmp = tmp_path_factory.mktemp("panda")
+    teacher = load(ROOT / "examples" / "panda_reach.yaml").compile()
+    rest = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+    rng = np.random.default_rng(0)
+    Q0 = rest + rng.uniform(-0.3, 0.3, size=(5, 7))
+    traj = rollout(teacher, Q0, 3.0, 0.03)
+    t = np.arange(traj.shape[0]) * 0.03
+    path = save_demos_npz(tmp / "demos.npz", teacher.joint_names,
+                          [(t, traj[:, i]) for i in range(5)])
+    tree = tree_from_text(PANDA)
+    result = train(tree, path, tmp / "out", TrainConfig.from_spec(tree.source.spec,
+                                                                  progress=False))
+    return tree, result, Q0, tmp
+
+
+def test_panda_training_lowers_loss_and_reaches_goal(panda):
+    tree, result, Q0, _ = panda
+    assert result.best_validation < result.initial_loss / 3
+    policy = tree.compile(weights=result.weights)
+    # the loss weighs the fast early motion most; near the goal the learned metric grows
+    # (about 300 against the attractor's 1) and the last centimetres are slow
+    traj = rollout(policy, Q0, 40.0, 0.1)
+    target = tree.params.defaults
+    for i in range(len(Q0)):
+        dist = [np.linalg.norm(policy.task("hand", q)[0] - target) for q in traj[:, i]]
+        assert dist[-1] < 0.03 and dist[-1] < 0.1 * dist[0]
+        assert max(np.diff(dist[len(dist) // 2:])) <= 1e-9  # still approaching
+        phi = np.array([policy.potential(q) for q in traj[:, i]])
+        assert np.diff(phi).max() <= 1e-8
+
+
+def test_compiled_trained_policy_equals_torch(panda):
+    tree, result, _, _ = panda
+    trained = tree.copy()
+    apply_weights(trained, load_weights(result.weights), result.weights)
+    policy = trained.compile(native=False)
+    rng = np.random.default_rng(3)
+    Q = rng.uniform(trained.robot.lower + 0.1, trained.robot.upper - 0.1, size=(40, 7))
+    demos = [Demo("random", np.arange(40.0), Q, np.zeros_like(Q))]
+    data = build_training_data(trained, demos)
+    leaf = trained.leaves["learned_hand"]
+    modules = {"learned_hand": LearnedLeafModule(leaf.spec, leaf.dim, leaf.weights)}
+    with torch.no_grad():
+        qd_torch = policy_velocity(modules, data, trained.regularization).numpy()
+    qd = policy.batch(Q)
+    assert np.abs(qd - qd_torch).max() <= 1e-10 * max(1.0, np.abs(qd).max())
+    deployed = np.asarray(policy.functions["c_policy"].map(40)(Q.T, trained.params.defaults)).T
+    assert np.abs(deployed - qd).max() <= 1e-10 * max(1.0, np.abs(qd).max())
+
+
+def test_trained_policy_exports_to_c(panda, tmp_path):
+    import ctypes
+    import shutil
+
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    tree, result, Q0, _ = panda
+    policy = tree.compile(weights=result.weights, native=False)
+    out = policy.export_c(tmp_path)
+    assert out.built
+    lib = tmp_path / "lib.so"
+    subprocess.run(["cc", "-O2", "-fPIC", "-shared", "-o", str(lib),
+                    str(tmp_path / "panda_learn.c"), "-lm"], check=True)
+    c = ctypes.CDLL(str(lib))
+    ws = ctypes.create_string_buffer(c.panda_learn_workspace_size())
+    for q in Q0:
+        q = np.ascontiguousarray(q)
+        qd = np.zeros(7)
+        rc = c.panda_learn_policy(ctypes.c_void_p(q.ctypes.data), None,
+                                  ctypes.c_void_p(qd.ctypes.data), ws)
+        assert rc == 0
+        want = np.asarray(policy.functions["c_policy"](q, tree.params.defaults)).ravel()
+        assert np.abs(qd - want).max() <= 1e-12
+
+
+@pytest.mark.parametrize("mode", ["independent", "single_link", "joint_space"])
+def test_other_modes_train_and_load(mode, panda, tmp_path):
+    tree, _, Q0, tmp = panda
+    result = train(tree, tmp / "demos.npz", tmp_path, quiet(mode=mode, epochs=3, lr=1e-3))
+    assert result.mode == mode and len(result.history) == 3
+    if mode == "joint_space":
+        policy = load_joint_space(result.weights)
+        assert policy.batch(Q0).shape == (5, 7)
+        assert np.allclose(policy(Q0[0]), policy.batch(Q0)[0])
+        with pytest.raises(WeightsError, match="joint_space weights"):
+            tree.compile(weights=result.weights)
+        return
+    policy = tree.compile(weights=result.weights, native=False)
+    assert policy.batch(Q0).shape == (5, 7)
+
+
+def test_single_link_disables_the_other_learned_leaves(tmp_path):
+    text = SPIRAL.replace("leaves:\n", "nodes:\n  x: {parent: root, map: {type: joints, "
+                          "joints: [q0]}}\nleaves:\n  other: {node: x, type: learned, goal: [0.0], "
+                          "layers: 2, features: 10, hidden: [8]}\n")
+    tree = tree_from_text(text)
+    path, _ = spiral_demos(tmp_path / "d.npz")
+    result = train(tree, path, tmp_path / "o", quiet(mode="single_link", single_link="flow",
+                                                     epochs=2))
+    weights = load_weights(result.weights)
+    assert list(weights.leaves) == ["flow"] and weights.disabled == ["other"]
+    policy = tree.compile(weights=result.weights, native=False)
+    assert "leaf_other" not in policy.functions and "leaf_flow" in policy.functions
+    assert "other" in tree.leaves  # the tree itself is unchanged
+
+
+def test_weights_that_do_not_match(spiral, tmp_path):
+    tree, _, result, _ = spiral
+    other = tree_from_text(SPIRAL.replace("features: 40", "features: 41"))
+    with pytest.raises(WeightsError, match="another version of the spec"):
+        other.compile(weights=result.weights)
+    with pytest.raises(WeightsError, match="leaf 'flow' does not match the spec"):
+        apply_weights(other.copy(), load_weights(result.weights), result.weights,
+                      check_hash=False)
+    renamed = tree_from_text(SPIRAL.replace("flow:", "flow2:"))
+    with pytest.raises(WeightsError, match=r"in the file only \['flow'\], in the spec only "
+                                           r"\['flow2'\]"):
+        apply_weights(renamed.copy(), load_weights(result.weights), result.weights,
+                      check_hash=False)
+    bogus = tmp_path / "w.safetensors"
+    bogus.write_bytes(b"not a file")
+    with pytest.raises(WeightsError, match="not a safetensors file"):
+        load_weights(bogus)
+
+
+def test_demonstration_errors(tmp_path):
+    tree = tree_from_text(SPIRAL)
+    t = np.linspace(0, 1, 20)
+    q = np.stack([t, t], 1)
+    cases = {
+        "names": (["q0", "qq1"], t, q, "no column for joint 'q1'"),
+        "dims": (["q0", "q1"], t, q[:, :1], "expected (samples, 2)"),
+        "time": (["q0", "q1"], t[::-1], q, "not strictly increasing at row 1"),
+        "nan": (["q0", "q1"], t, np.where(t[:, None] > 0.5, np.nan, q), "not finite at row 10"),
+    }
+    for name, (joints, tt, qq, message) in cases.items():
+        path = save_demos_npz(tmp_path / f"{name}.npz", joints, [(tt, qq)])
+        with pytest.raises(DemoError, match=message.replace("(", r"\(").replace(")", r"\)")):
+            load_demos(path, tree.robot)
+    extra = save_demos_npz(tmp_path / "extra.npz", ["q0", "q1", "q9"],
+                           [(t, np.stack([t, t, t], 1))])
+    with pytest.raises(DemoError, match="unknown joint 'q9'"):
+        load_demos(extra, tree.robot)
+
+
+def test_csv_demos_and_savgol_velocity(tmp_path):
+    tree = tree_from_text(SPIRAL)
+    t = np.linspace(0, 2, 201)
+    folder = tmp_path / "csv"
+    folder.mkdir()
+    lines = ["q1,t,q0"] + [f"{np.cos(x)},{x},{np.sin(x)}" for x in t]
+    (folder / "a.csv").write_text("\n".join(lines) + "\n")
+    (demo,) = load_demos(folder, tree.robot)
+    assert np.allclose(demo.q[:, 0], np.sin(t)) and np.allclose(demo.q[:, 1], np.cos(t))
+    inner = slice(5, -5)
+    assert np.abs(demo.qd[inner, 0] - np.cos(t[inner])).max() < 1e-5
+    assert np.abs(demo.qd[inner, 1] + np.sin(t[inner])).max() < 1e-5
+
+
+def test_import_without_torch_says_which_extra():
+    code = textwrap.dedent("""
+        import sys
+        sys.modules["torch"] = None
+        import treespec
+        tree = treespec.load(sys.argv[1])
+        print(tree.compile(native=False).dof)
+        try:
+            import treespec.learn
+        except treespec.TreespecError as exc:
+            print("error:", exc)
+    """)
+    proc = subprocess.run([sys.executable, "-c", code, str(ROOT / "examples" / "planar_reach.yaml")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == ["3", "error: learning needs torch: pip install "
+                                        "'treespec[learn]'"]
+
+
+def test_cli_train_and_compile(spiral, runner, tmp_path):
+    from treespec.cli import cli
+
+    tree, _, _, tmp = spiral
+    spec = tmp / "spiral.yaml"
+    spec.write_text(SPIRAL)
+    result = runner.invoke(cli, ["train", str(spec), "--demos", str(tmp / "demos.npz"), "-o",
+                                 str(tmp_path / "w"), "--epochs", "2"])
+    assert result.exit_code == 0, result.output
+    assert "end_to_end: 2 epochs on 600 states" in result.output
+    result = runner.invoke(cli, ["compile", str(spec), "--weights",
+                                 str(tmp_path / "w" / "weights.safetensors"), "-o",
+                                 str(tmp_path / "c"), "--target", "c"])
+    assert result.exit_code == 0, result.output
+    bad = runner.invoke(cli, ["train", str(spec), "--demos", str(tmp_path / "none.npz"), "-o",
+                              str(tmp_path / "x")])
+    assert bad.exit_code == 2 and "no such file or folder" in bad.stderr
+    with pytest.raises(TreespecError, match="needs a leaf of type 'learned'"):
+        train(load(ROOT / "examples" / "planar_reach.yaml"), tmp / "demos.npz", tmp_path,
+              quiet())
