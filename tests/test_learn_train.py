@@ -281,7 +281,8 @@ def test_import_without_torch_says_which_extra():
         except treespec.TreespecError as exc:
             print("error:", exc)
     """)
-    proc = subprocess.run([sys.executable, "-c", code, str(ROOT / "examples" / "planar_reach.yaml")],
+    example = str(ROOT / "examples" / "planar_reach.yaml")
+    proc = subprocess.run([sys.executable, "-c", code, example],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.splitlines() == ["3", "error: learning needs torch: pip install "

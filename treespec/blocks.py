@@ -61,7 +61,8 @@ def partition(tree: Tree, size: int = LEAVES_PER_BLOCK) -> list[list[str]]:
     return groups + [[k] for k in leaves if tree.leaves[k].learnable]
 
 
-def _block(tree: Tree, index: int, leaves: list[str], anchors: list[str]) -> ca.Function:
+def _block(tree: Tree, index: int, leaves: list[str], anchors: list[str],
+           leaf_functions: dict[str, ca.Function]) -> ca.Function:
     dof = tree.robot.dof
     sym = ca.MX if any(tree.leaves[k].learnable for k in leaves) else ca.SX
     q = sym.sym("q", dof)
@@ -86,7 +87,10 @@ def _block(tree: Tree, index: int, leaves: list[str], anchors: list[str]) -> ca.
     phi = sym(0)
     for k in leaves:
         leaf = tree.leaves[k]
-        pk, Mk, phik = leaf.evaluate(z[leaf.node], P)
+        if k in leaf_functions:
+            pk, Mk, phik = leaf_functions[k](z[leaf.node], P)
+        else:
+            pk, Mk, phik = leaf.evaluate(z[leaf.node], P)
         p[leaf.node] += pk
         M[leaf.node] += Mk
         phi += phik
@@ -103,8 +107,13 @@ def _block(tree: Tree, index: int, leaves: list[str], anchors: list[str]) -> ca.
     return ca.Function(f"{tree.name}_block{index}", inputs, [p_r, ca.densify(M_r), phi], opts)
 
 
-def deploy_functions(tree: Tree, size: int = LEAVES_PER_BLOCK) -> dict[str, ca.Function]:
-    """MX ``c_policy`` (q, params) -> qd and ``c_potential`` (q, params) -> Phi_r."""
+def deploy_functions(tree: Tree, size: int = LEAVES_PER_BLOCK,
+                     leaf_functions: dict[str, ca.Function] | None = None
+                     ) -> dict[str, ca.Function]:
+    """MX ``c_policy`` (q, params) -> qd and ``c_potential`` (q, params) -> Phi_r.
+
+    ``leaf_functions`` replace the MX code of learned leaves (see learned_c.py).
+    """
     groups = partition(tree, size)
     anchors = sorted({a for g in groups for k in g
                       if (a := anchor(tree, tree.leaves[k].node)) != "root"},
@@ -121,7 +130,7 @@ def deploy_functions(tree: Tree, size: int = LEAVES_PER_BLOCK) -> dict[str, ca.F
     p_r, M_r, phi = ca.MX.zeros(dof), ca.MX.zeros(dof, dof), ca.MX(0)
     for b, group in enumerate(groups):
         used = [c for c in anchors if any(anchor(tree, tree.leaves[k].node) == c for k in group)]
-        f = _block(tree, b, group, used)
+        f = _block(tree, b, group, used, leaf_functions or {})
         args = [q, P] + [x for c in used for x in frames[c]]
         pb, Mb, phib = f(*args)
         p_r, M_r, phi = p_r + pb, M_r + Mb, phi + phib

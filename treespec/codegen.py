@@ -52,8 +52,12 @@ def _double_list(values) -> str:
     return ", ".join(repr(float(v)) for v in values) or "0.0"
 
 
-def _casadi_source(name: str, functions: dict[str, ca.Function]) -> tuple[str, dict]:
-    """CasADi's C for ``<name>_casadi_policy`` and ``_potential`` (blocks.py), and sizes."""
+def _casadi_source(name: str, functions: dict[str, ca.Function], extra: str = ""
+                   ) -> tuple[str, dict]:
+    """CasADi's C for ``<name>_casadi_policy`` and ``_potential`` (blocks.py), and sizes.
+
+    ``extra`` is the hand-written C of the learned leaves those functions call.
+    """
     deployed = [functions["c_policy"], functions["c_potential"]]
     sizes = {k: max(getattr(f, f"sz_{k}")() for f in deployed) for k in ("arg", "res", "iw", "w")}
     with tempfile.TemporaryDirectory() as tmp:
@@ -63,7 +67,7 @@ def _casadi_source(name: str, functions: dict[str, ca.Function]) -> tuple[str, d
         for f in deployed:
             cg.add(f)
         src = Path(cg.generate(tmp + "/")).read_text()
-    return _mark_parameters_used(src), sizes
+    return _mark_parameters_used(src) + extra, sizes
 
 
 _DEFINITION = re.compile(r"^(?:static )?[A-Za-z_][\w \*]*\b\w+\(([^()]*)\)\s*\{\s*$")
@@ -124,7 +128,8 @@ def _fill(template: str, values: dict[str, str]) -> str:
 def generate_c(policy) -> dict[str, str]:
     """File name -> text of the whole export (nothing is written)."""
     name = policy.name
-    src, sizes = _casadi_source(name, policy.functions)
+    functions, extra = policy.fast if policy.fast else (policy.functions, "")
+    src, sizes = _casadi_source(name, functions, extra)
     values = _header_layout(name, policy, sizes)
     manifest = dict(policy.manifest, c={
         "header": f"{name}.h", "source": f"{name}.c",

@@ -61,25 +61,29 @@ def find_compiler() -> str | None:
     return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
 
 
-def generate_source(f: ca.Function) -> str:
-    """C source of ``f`` plus the ``<name>_one`` / ``<name>_many`` entry points."""
+def generate_source(f: ca.Function, extra_source: str = "") -> str:
+    """C source of ``f`` plus the ``<name>_one`` / ``<name>_many`` entry points.
+
+    ``extra_source`` defines external functions that ``f`` calls (learned leaves).
+    """
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False, "casadi_real": "double",
                                                 "casadi_int": "long long"})
         cg.add(f)
         path = cg.generate(tmp + os.sep)
         src = Path(path).read_text()
-    return src + WRAPPER.format(fname=f.name(), sz_arg=f.sz_arg(), sz_res=f.sz_res(),
+    return src + extra_source + WRAPPER.format(fname=f.name(), sz_arg=f.sz_arg(), sz_res=f.sz_res(),
                                 sz_iw=f.sz_iw(), sz_w=f.sz_w(), nq=f.size1_in(0),
                                 nout=f.numel_out(0))
 
 
-def build_library(f: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> Path | None:
+def build_library(f: ca.Function, flags: tuple[str, ...] = ("-O2",),
+                  extra_source: str = "") -> Path | None:
     """Build (or reuse from the cache) the shared library of ``f``; None without a compiler."""
     cc = find_compiler()
     if cc is None:
         return None
-    src = generate_source(f)
+    src = generate_source(f, extra_source)
     key = hashlib.sha256((src + " ".join(flags)).encode()).hexdigest()[:20]
     lib = cache_dir() / f"{f.name()}-{key}.so"
     if lib.exists():

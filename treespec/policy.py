@@ -30,25 +30,34 @@ class Policy:
     """
 
     def __init__(self, name: str, joint_names: list[str], params: Params,
-                 functions: dict[str, ca.Function], manifest: dict, native: bool = True):
+                 functions: dict[str, ca.Function], manifest: dict, native: bool = True,
+                 fast: tuple[dict[str, ca.Function], str] | None = None):
         self.name, self.joint_names, self.params = name, list(joint_names), params
         self.functions = functions
         self.manifest = manifest
         self.dof = len(self.joint_names)
+        # deployable functions whose learned leaves call hand-written C, and that C
+        self.fast = fast
         self._native = None
         if native:
-            self._native = _load_native(functions["c_policy"], self.dof, params.size)
+            f, extra = (fast[0]["c_policy"], fast[1]) if fast else (functions["c_policy"], "")
+            self._native = _load_native(f, self.dof, params.size, extra)
         self._native_has_defaults = False  # whether its parameter buffer holds the defaults
         self._maps: dict[int, ca.Function] = {}
 
     # ------------------------------------------------------------ building
     @classmethod
     def from_tree(cls, tree, native: bool = True) -> Policy:
+        from .blocks import deploy_functions
         from .compile import compile_functions
+        from .learned_c import fast_leaves
 
         compiled = compile_functions(tree)
+        leaf_functions, source = fast_leaves(tree)
+        fast = (deploy_functions(tree, leaf_functions=leaf_functions), source) \
+            if leaf_functions else None
         return cls(tree.name, tree.robot.joint_names, tree.params, compiled.all(),
-                   build_manifest(tree), native)
+                   build_manifest(tree), native, fast)
 
     @property
     def backend(self) -> str:
@@ -148,10 +157,10 @@ class Policy:
                 f"backend={self.backend})")
 
 
-def _load_native(f: ca.Function, dof: int, n_par: int):
+def _load_native(f: ca.Function, dof: int, n_par: int, extra_source: str = ""):
     from .native import NativeFunction, build_library
 
-    lib = build_library(f, ("-O2",))
+    lib = build_library(f, ("-O2",), extra_source)
     return None if lib is None else NativeFunction(lib, f.name(), dof, n_par, dof)
 
 

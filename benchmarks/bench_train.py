@@ -1,0 +1,227 @@
+"""Benchmark: training throughput, and what a learned leaf costs per call.
+
+In one run on this machine (2 torch threads):
+  1. end-to-end training step throughput (demonstration states per second,
+     forward and backward) for a Panda tree with three learned leaves at the
+     paper's size (10 coupling layers x 200 features), against the same step
+     with the chain's Jacobian by autograd (torch.func vmap(jacrev)) and
+     against evaluating the fixed terms with CasADi per sample inside the loop;
+  2. a full end-to-end training run on 14 demonstrations;
+  3. per-call cost of the trained policy (Python fast path and exported C at
+     -O2 and -O3 -ffast-math), against the floor of its sin/cos evaluations.
+Usage: python benchmarks/bench_train.py [--quick]
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import treespec
+from treespec.learn.data import build_training_data
+from treespec.learn.demos import load_demos, save_demos_npz
+from treespec.learn.modules import LearnedLeafModule
+from treespec.learn.objectives import end_to_end_loss
+from treespec.learn.train import TrainConfig, train
+from treespec.rollout import rollout
+from treespec.spec import load_spec_text
+from treespec.tree import build_tree
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEC = """
+treespec: 1
+name: panda_learn3
+robot:
+  urdf: panda
+  joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
+           panda_joint7]
+  locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
+parameters: {target: [0.45, 0.4, 0.3]}
+nodes:
+  hand: {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
+  left_tip: {parent: root, map: {type: frame_point, frame: panda_leftfinger, offset: [0, 0, 0.05]}}
+  right_tip: {parent: root, map: {type: frame_point, frame: panda_rightfinger,
+              offset: [0, 0, 0.05]}}
+leaves:
+  learned_hand: {node: hand, type: learned, goal: $target}
+  learned_left: {node: left_tip, type: learned, goal: [0.4519, 0.3606, 0.2998]}
+  learned_right: {node: right_tip, type: learned, goal: [0.4483, 0.4393, 0.3001]}
+  reach: {node: hand, type: attractor, goal: $target}
+  limits: {node: root, type: joint_limits, margin: 0.05}
+train: {epochs: 60, lr: 2.0e-3, batch_size: 256, patience: 15}
+"""
+
+
+def demos(path: Path, n: int = 14) -> Path:
+    """n rollouts of the hand-designed Panda example from perturbed rests, 3 s at 100 Hz
+    (integrated at 1 kHz), keeping only smooth ones (joint speeds below 2 rad/s)."""
+    teacher = treespec.load(ROOT / "examples" / "panda_reach.yaml").compile()
+    rest = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+    Q0 = rest + np.random.default_rng(0).uniform(-0.3, 0.3, size=(3 * n, 7))
+    traj = rollout(teacher, Q0, 3.0, 0.001)[::10]
+    t = np.arange(traj.shape[0]) * 0.01
+    speed = np.abs(np.diff(traj, axis=0)).max(axis=(0, 2)) / 0.01
+    keep = [i for i in range(len(Q0)) if speed[i] < 2.0][:n]
+    return save_demos_npz(path, teacher.joint_names, [(t, traj[:, i]) for i in keep])
+
+
+class AutogradJacobianLeaf(LearnedLeafModule):
+    """The same leaf with J_phi by torch.func.vmap(jacrev) instead of the analytic chain rule."""
+
+    def forward(self, z, goal):
+        from torch.func import jacrev, vmap
+
+        def phi(x):
+            return self.chain(x[None], jacobian=False)[0][0]
+
+        w = self.chain(z, jacobian=False)[0]
+        J = vmap(jacrev(phi))(z)
+        w_goal, _ = self.chain(goal.reshape(-1, self.n), jacobian=False)
+        e = w - w_goal
+        Md = self.metric(w)
+        p = -(J.transpose(-1, -2) @ e[:, :, None])[:, :, 0]
+        return p, J.transpose(-1, -2) @ Md @ J, 0.5 * (e**2).sum(-1)
+
+
+def epoch_seconds(modules, data, eps, batch=256, repeats=3) -> float:
+    params = [p for m in modules.values() for p in m.parameters() if p.requires_grad]
+    opt = torch.optim.Adam(params, lr=1e-4)
+    lam = {k: 1.0 for k in modules}
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for start in range(0, len(data), batch):
+            sub = data.subset(torch.arange(start, min(start + batch, len(data))))
+            loss = end_to_end_loss(modules, sub, eps, lam)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def c_per_call(policy, out: Path, flags: str) -> float:
+    policy.export_c(out, build=False)
+    exe = out / "ex"
+    subprocess.run(f"cc -std=c99 {flags} -o {exe} {out}/example_main.c {out}/{policy.name}.c -lm",
+                   shell=True, check=True)
+    args = "0.1 -0.3 0.2 -2.0 0.1 1.9 0.7"
+    runs = [float(subprocess.run(f"{exe} --bench 2000 {args}", shell=True, capture_output=True,
+                                 text=True).stdout.split()[0]) for _ in range(3)]
+    return float(np.median(runs)) / 1e3
+
+
+FLOOR = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <math.h>
+#include <stdio.h>
+#include <time.h>
+int main(int argc, char **argv) {
+  static double x[%(n)d], s[%(n)d], c[%(n)d];
+  double sink = 0.0, t0, t1; struct timespec ts; int i, r;
+  (void) argv;
+  for (i = 0; i < %(n)d; ++i) x[i] = 0.37 * i + argc;
+  clock_gettime(CLOCK_MONOTONIC, &ts); t0 = ts.tv_sec * 1e9 + ts.tv_nsec;
+  for (r = 0; r < 2000; ++r) { for (i = 0; i < %(n)d; ++i) { c[i] = cos(x[i]); s[i] = sin(x[i]); }
+    sink += c[r %% %(n)d] + s[r %% %(n)d]; x[r %% %(n)d] += 1e-9; }
+  clock_gettime(CLOCK_MONOTONIC, &ts); t1 = ts.tv_sec * 1e9 + ts.tv_nsec;
+  printf("%%.1f %%g\n", (t1 - t0) / 2000.0, sink);
+  return 0;
+}
+"""
+
+
+def floor_us(n: int, flags: str, tmp: Path) -> float:
+    src = tmp / "floor.c"
+    src.write_text(FLOOR % {"n": n})
+    subprocess.run(f"cc -std=c99 {flags} -o {tmp}/floor {src} -lm", shell=True, check=True)
+    return float(subprocess.run([str(tmp / "floor")], capture_output=True,
+                                text=True).stdout.split()[0]) / 1e3
+
+
+def main() -> None:
+    quick = "--quick" in sys.argv
+    torch.set_num_threads(2)
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} "
+          f"({torch.get_num_threads()} threads), {time.strftime('%Y-%m-%d')}")
+    with tempfile.TemporaryDirectory() as tmpdir:
+        tmp = Path(tmpdir)
+        path = demos(tmp / "demos.npz")
+        tree = build_tree(load_spec_text(SPEC, "bench.yaml", ROOT))
+        t0 = time.perf_counter()
+        demo_list = load_demos(path, tree.robot, tree.source.spec.robot.locked)
+        data = build_training_data(tree, demo_list)
+        t_pre = time.perf_counter() - t0
+        N = len(data)
+        learned = [k for k, leaf in tree.leaves.items() if leaf.learnable]
+
+        def make(cls):
+            return {k: cls(tree.leaves[k].spec, tree.leaves[k].dim, tree.leaves[k].weights)
+                    for k in learned}
+
+        t_fast = epoch_seconds(make(LearnedLeafModule), data, tree.regularization)
+        t_ad = epoch_seconds(make(AutogradJacobianLeaf), data, tree.regularization, repeats=1)
+        f = tree.compile(native=False)  # per-sample CasADi: what precomputing saves each epoch
+        from treespec.compile import training_function
+
+        g = training_function(tree)
+        P = tree.params.defaults
+        t0 = time.perf_counter()
+        for q in data.q.numpy()[:200]:
+            g(q, P)
+        t_per_sample = (time.perf_counter() - t0) / 200 * N
+        print(f"\n{N} states from 14 demonstrations; CasADi precompute (map, 2 threads): "
+              f"{t_pre:.2f} s once")
+        print("one end-to-end epoch (batch 256, forward + backward, 3 learned leaves 10x200):")
+        print(f"  analytic Jacobians (treespec):        {t_fast:7.2f} s  {N / t_fast:8.0f} states/s")
+        print(f"  autograd Jacobians (vmap(jacrev)):     {t_ad:7.2f} s  {N / t_ad:8.0f} states/s"
+              f"  ({t_ad / t_fast:.1f}x slower)")
+        print(f"  + per-sample CasADi terms in the loop: {t_fast + t_per_sample:7.2f} s  "
+              f"({(t_fast + t_per_sample) / t_fast:.2f}x; CasADi alone {t_per_sample:.2f} s)")
+
+        if not quick:
+            config = TrainConfig.from_spec(tree.source.spec, progress=False)
+            result = train(tree, path, tmp / "out", config, data=data)
+            print(f"\nend-to-end training, 14 demonstrations: {len(result.history)} epochs in "
+                  f"{result.seconds:.1f} s (early stopping patience {config.patience}); "
+                  f"validation loss {result.initial_loss:.4g} -> {result.best_validation:.4g} "
+                  f"(epoch {result.best_epoch})")
+            policy = tree.compile(weights=result.weights)
+        else:
+            policy = tree.compile()
+        q = np.array([0.1, -0.3, 0.2, -2.0, 0.1, 1.9, 0.7])
+        n = 20000
+        t0 = time.perf_counter()
+        for _ in range(n // 10):
+            policy(q)
+        t_py = (time.perf_counter() - t0) / (n // 10) * 1e6
+        vm = policy.functions["c_policy"]
+        t0 = time.perf_counter()
+        for _ in range(200):
+            vm(q, P)
+        t_vm = (time.perf_counter() - t0) / 200 * 1e6
+        t_c2 = c_per_call(policy, tmp / "c2", "-O2")
+        t_c3 = c_per_call(policy, tmp / "c3", "-O3 -march=native")
+        # 3 leaves x 10 layers x 200 features sin+cos, plus the parameter goal's chain (cos)
+        pairs = 3 * 10 * 200
+        f2, f3 = floor_us(pairs, "-O2", tmp), floor_us(pairs, "-O3 -march=native -ffast-math", tmp)
+        print(f"\ntrained policy per call (3 learned leaves, {pairs} sin+cos pairs + 2000 cos for "
+              "the parameter goal):")
+        print(f"  Python, C fast path:           {t_py:8.1f} us")
+        print(f"  CasADi virtual machine (MX):   {t_vm:8.1f} us")
+        print(f"  exported C, -O2:               {t_c2:8.1f} us   floor ({pairs} sin+cos) "
+              f"{f2:.1f} us, ratio {t_c2 / f2:.2f}")
+        print(f"  exported C, -O3 -march=native: {t_c3:8.1f} us   floor (libm, vectorised) {f3:.1f} us, ratio "
+              f"{t_c3 / f3:.2f}")
+
+
+if __name__ == "__main__":
+    main()

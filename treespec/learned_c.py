@@ -1,0 +1,138 @@
+"""Hand-written C for learned leaves, with the CasADi external-function ABI.
+
+CasADi's MX code for a learned leaf calls libm's ``sin`` and ``cos`` one
+element at a time (about 80 us per 10 x 200 leaf here). This module emits the
+same leaf, (z, params) -> (p, M, Phi) exactly as :mod:`treespec.leaves.learned`
+defines it, as plain C99 loops: the weights are ``static const`` tables, each
+layer's sin and cos come from one vectorisable kernel on the shared argument
+(``templates/sincos.c.in``), and all scratch memory is on the stack (about
+``8 D + 4 n^2`` doubles). The C is compiled once into a shared library so that
+``casadi.external`` can wrap it; CasADi's code generator then emits calls to
+it, and the export appends this source to the policy's C file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .native import cache_dir, find_compiler
+
+TEMPLATES = Path(__file__).with_name("templates")
+
+
+def supported(leaf) -> bool:
+    """Coupling-layer leaves (n >= 2); the scalar layers of n = 1 stay in MX."""
+    return leaf.learnable and leaf.dim >= 2
+
+
+def _table(name: str, values, ctype: str = "double") -> str:
+    flat = np.asarray(values).ravel()
+    body = ", ".join(repr(float(v)) if ctype == "double" else str(int(v)) for v in flat)
+    return f"static const {ctype} {name}[{max(flat.size, 1)}] = {{{body or '0'}}};\n"
+
+
+def _sparsity(rows: int, cols: int) -> list[int]:
+    return [rows, cols, *[c * rows for c in range(cols + 1)], *list(range(rows)) * cols]
+
+
+def leaf_source(prefix: str, leaf, n_par: int) -> str:
+    """C source of one learned leaf; the entry point is ``prefix`` (CasADi's ABI)."""
+    from .leaves.learned import split
+
+    spec, n, W = leaf.spec, leaf.dim, leaf.weights
+    D, M, na = spec.features, spec.layers, n // 2
+    nb = n - na
+    hidden = list(spec.hidden)
+    src = [(TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", prefix)]
+    ia = [split(n, m)[0] for m in range(M)]
+    ib = [split(n, m)[1] for m in range(M)]
+    src.append(_table(f"{prefix}_ia", ia, "int") + _table(f"{prefix}_ib", ib, "int"))
+    src.append(_table(f"{prefix}_alpha", [W[f"chain.{m}.alpha"] for m in range(M)]))
+    src.append(_table(f"{prefix}_beta", [W[f"chain.{m}.beta"] for m in range(M)]))
+    for key, th in (("s", "theta_s"), ("t", "theta_t")):
+        theta = [W[f"chain.{m}.{th}"] for m in range(M)]  # (D, nb) each
+        alpha = [W[f"chain.{m}.alpha"] for m in range(M)]  # (na, D) each
+        src.append(_table(f"{prefix}_t{key}", [t.T for t in theta]))  # [k][i]
+        src.append(_table(f"{prefix}_g{key}", [t.T[:, None, :] * a[None, :, :]
+                                               for t, a in zip(theta, alpha, strict=True)]))
+    for i in range(len(hidden)):
+        src.append(_table(f"{prefix}_W{i}", W[f"metric.W{i}"]) +
+                   _table(f"{prefix}_b{i}", W[f"metric.b{i}"]))
+    for k in ("Wd", "bd", "Wo", "bo"):
+        src.append(_table(f"{prefix}_{k}", W[f"metric.{k}"]))
+    goal_const = leaf.goal.param is None
+    if goal_const:
+        src.append(_table(f"{prefix}_wgoal", leaf.latent(leaf.goal.const)))
+    sizes = [n, *hidden]
+    mlp = []
+    for i in range(len(hidden)):
+        inp = "w" if i == 0 else f"h{i - 1}"
+        mlp.append(f"  for (r = 0; r < {sizes[i + 1]}; ++r) {{\n"
+                   f"    double acc = {prefix}_b{i}[r];\n"
+                   f"    for (c = 0; c < {sizes[i]}; ++c) acc += {prefix}_W{i}[r * {sizes[i]} + c]"
+                   f" * {inp}[c];\n"
+                   f"    h{i}[r] = acc > 0.0 ? acc : 0.0;\n  }}\n")
+    last = f"h{len(hidden) - 1}"
+    goal = (f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - {prefix}_wgoal[r];\n" if goal_const else
+            f"  {prefix}_chain(arg[1] + {leaf.goal.param.offset}, wg, 0);\n"
+            f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - wg[r];\n")
+    values = {
+        "P": prefix, "N": str(n), "D": str(D), "M": str(M), "NA": str(na), "NB": str(nb),
+        "SCALE": repr(float(np.sqrt(2.0 / D))), "EPS": repr(float(spec.metric_eps)),
+        "HIDDEN_DECL": " ".join(f"double h{i}[{h}];" for i, h in enumerate(hidden)),
+        "MLP": "".join(mlp), "LAST": last, "HLAST": str(hidden[-1]), "GOAL": goal,
+        "NOFF": str(n * (n - 1) // 2), "NPAR": str(n_par),
+        "SP_Z": ", ".join(map(str, _sparsity(n, 1))),
+        "SP_P": ", ".join(map(str, _sparsity(n_par, 1))),
+        "SP_PO": ", ".join(map(str, _sparsity(n, 1))),
+        "SP_M": ", ".join(map(str, _sparsity(n, n))),
+        "SP_PHI": ", ".join(map(str, _sparsity(1, 1))),
+    }
+    body = (TEMPLATES / "learned_leaf.c.in").read_text()
+    for key, value in values.items():
+        body = body.replace("@" + key + "@", value)
+    src.append(body)
+    return "".join(src)
+
+
+def build_external(prefix: str, source: str) -> ca.Function | None:
+    """Compile ``source`` (cached by hash) and wrap ``prefix`` with casadi.external."""
+    cc = find_compiler()
+    if cc is None:
+        return None
+    key = hashlib.sha256(source.encode()).hexdigest()[:20]
+    lib = cache_dir() / f"{prefix}-{key}.so"
+    if not lib.exists():
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            c_file = Path(tmp) / f"{prefix}.c"
+            c_file.write_text("#include <math.h>\n" + source)
+            out = Path(tmp) / lib.name
+            proc = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(c_file),
+                                   "-lm"], capture_output=True, text=True)
+            if proc.returncode != 0:
+                return None
+            out.replace(lib)
+    return ca.external(prefix, str(lib))
+
+
+def fast_leaves(tree) -> tuple[dict[str, ca.Function], str]:
+    """External Functions for every supported learned leaf, and their C source."""
+    functions, sources = {}, []
+    for name, leaf in tree.leaves.items():
+        if not supported(leaf):
+            continue
+        prefix = f"{tree.name}_leaf_{name}"
+        src = leaf_source(prefix, leaf, tree.params.size)
+        f = build_external(prefix, src)
+        if f is None:
+            return {}, ""
+        functions[name] = f
+        sources.append(src)
+    return functions, "".join(sources)
