@@ -56,19 +56,19 @@ leaves:
   learned_right: {node: right_tip, type: learned, goal: [0.4483, 0.4393, 0.3001]}
   reach: {node: hand, type: attractor, goal: $target}
   limits: {node: root, type: joint_limits, margin: 0.05}
-train: {epochs: 60, lr: 2.0e-3, batch_size: 256, patience: 15}
+train: {epochs: 200, lr: 2.0e-3, batch_size: 256, patience: 15}
 """
 
 
 def demos(path: Path, n: int = 14) -> Path:
-    """n rollouts of the hand-designed Panda example from perturbed rests, 3 s at 100 Hz
+    """n rollouts of the hand-designed Panda example from perturbed rests, 3 s at 33 Hz
     (integrated at 1 kHz), keeping only smooth ones (joint speeds below 2 rad/s)."""
     teacher = treespec.load(ROOT / "examples" / "panda_reach.yaml").compile()
     rest = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
     Q0 = rest + np.random.default_rng(0).uniform(-0.3, 0.3, size=(3 * n, 7))
-    traj = rollout(teacher, Q0, 3.0, 0.001)[::10]
-    t = np.arange(traj.shape[0]) * 0.01
-    speed = np.abs(np.diff(traj, axis=0)).max(axis=(0, 2)) / 0.01
+    traj = rollout(teacher, Q0, 3.0, 0.001)[::30]
+    t = np.arange(traj.shape[0]) * 0.03
+    speed = np.abs(np.diff(traj, axis=0)).max(axis=(0, 2)) / 0.03
     keep = [i for i in range(len(Q0)) if speed[i] < 2.0][:n]
     return save_demos_npz(path, teacher.joint_names, [(t, traj[:, i]) for i in keep])
 
@@ -169,8 +169,7 @@ def main() -> None:
 
         t_fast = epoch_seconds(make(LearnedLeafModule), data, tree.regularization)
         t_ad = epoch_seconds(make(AutogradJacobianLeaf), data, tree.regularization, repeats=1)
-        f = tree.compile(native=False)  # per-sample CasADi: what precomputing saves each epoch
-        from treespec.compile import training_function
+        from treespec.compile import training_function  # per-sample CasADi, for comparison
 
         g = training_function(tree)
         P = tree.params.defaults
@@ -181,7 +180,8 @@ def main() -> None:
         print(f"\n{N} states from 14 demonstrations; CasADi precompute (map, 2 threads): "
               f"{t_pre:.2f} s once")
         print("one end-to-end epoch (batch 256, forward + backward, 3 learned leaves 10x200):")
-        print(f"  analytic Jacobians (treespec):        {t_fast:7.2f} s  {N / t_fast:8.0f} states/s")
+        print(f"  analytic Jacobians (treespec):        {t_fast:7.2f} s  "
+              f"{N / t_fast:8.0f} states/s")
         print(f"  autograd Jacobians (vmap(jacrev)):     {t_ad:7.2f} s  {N / t_ad:8.0f} states/s"
               f"  ({t_ad / t_fast:.1f}x slower)")
         print(f"  + per-sample CasADi terms in the loop: {t_fast + t_per_sample:7.2f} s  "
@@ -219,8 +219,8 @@ def main() -> None:
         print(f"  CasADi virtual machine (MX):   {t_vm:8.1f} us")
         print(f"  exported C, -O2:               {t_c2:8.1f} us   floor ({pairs} sin+cos) "
               f"{f2:.1f} us, ratio {t_c2 / f2:.2f}")
-        print(f"  exported C, -O3 -march=native: {t_c3:8.1f} us   floor (libm, vectorised) {f3:.1f} us, ratio "
-              f"{t_c3 / f3:.2f}")
+        print(f"  exported C, -O3 -march=native: {t_c3:8.1f} us   floor (libm, vectorised) "
+              f"{f3:.1f} us, ratio {t_c3 / f3:.2f}")
 
 
 if __name__ == "__main__":

@@ -34,7 +34,7 @@ leaves:
 
 def test_c_leaves_equal_mx_leaves():
     tree = tree_from_text(SPEC)
-    for i, (name, leaf) in enumerate(tree.leaves.items()):
+    for i, leaf in enumerate(tree.leaves.values()):
         if leaf.learnable:
             leaf.set_weights(random_weights(leaf.spec, leaf.dim, i))
     functions, source = fast_leaves(tree)

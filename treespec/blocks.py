@@ -20,6 +20,8 @@ saves the calls (about 15% of the Panda example's 0.7 us).
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 
 from .compile import SX_OPTS, has_learned, kinematics_function, resolve_function
@@ -64,11 +66,11 @@ def partition(tree: Tree, size: int = LEAVES_PER_BLOCK) -> list[list[str]]:
 def _block(tree: Tree, index: int, leaves: list[str], anchors: list[str],
            leaf_functions: dict[str, ca.Function]) -> ca.Function:
     dof = tree.robot.dof
-    sym = ca.MX if any(tree.leaves[k].learnable for k in leaves) else ca.SX
+    sym: Any = ca.MX if any(tree.leaves[k].learnable for k in leaves) else ca.SX
     q = sym.sym("q", dof)
     P = sym.sym("params", tree.params.size)
-    z = {"root": q}
-    J_anchor = {"root": sym.eye(dof)}
+    z: dict[str, Any] = {"root": q}
+    J_anchor: dict[str, Any] = {"root": sym.eye(dof)}
     inputs = [q, P]
     for c in anchors:
         z[c] = sym.sym(f"z_{c}", tree.nodes[c].dim)
@@ -78,7 +80,7 @@ def _block(tree: Tree, index: int, leaves: list[str], anchors: list[str],
     for k in leaves:
         on = tree.leaves[k].node
         needed.update(_chain(tree, on, anchor(tree, on)))
-    J_edge = {}
+    J_edge: dict[str, Any] = {}
     for node in tree.task_nodes():  # topological order
         if node.name in needed:
             z[node.name], J_edge[node.name] = node.edge.forward(z[node.parent_name], P)

@@ -13,6 +13,7 @@ and the resolve is an explicit Cholesky solve of (M_r + eps_r I) qd = p_r.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 
@@ -25,15 +26,15 @@ SX_OPTS = {"cse": True}
 class Graph:
     """The symbolic pieces of one compiled tree."""
 
-    q: ca.SX
-    P: ca.SX
-    z: dict[str, ca.SX]  # node -> coordinates
-    J_edge: dict[str, ca.SX]  # node -> d z_node / d z_parent
-    leaf_terms: dict[str, tuple[ca.SX, ca.SX, ca.SX]]  # leaf -> (p, M, Phi) on its node
-    M_root: ca.SX
-    p_root: ca.SX
-    potential: ca.SX
-    qd: ca.SX
+    q: Any  # SX, or MX when the tree has learned leaves
+    P: Any
+    z: dict[str, Any]  # node -> coordinates
+    J_edge: dict[str, Any]  # node -> d z_node / d z_parent
+    leaf_terms: dict[str, tuple[Any, Any, Any]]  # leaf -> (p, M, Phi) on its node
+    M_root: Any
+    p_root: Any
+    potential: Any
+    qd: Any
 
 
 def cholesky_solve(A: ca.SX, b: ca.SX) -> ca.SX:
@@ -79,13 +80,14 @@ def resolve_function(tree: Tree) -> ca.Function:
                        [cholesky_solve(M + tree.regularization * ca.SX.eye(d), p)], SX_OPTS)
 
 
-def forward(tree: Tree, q, P) -> tuple[dict, dict]:
+def forward(tree: Tree, q: Any, P: Any) -> tuple[dict[str, Any], dict[str, Any]]:
     """Coordinates of every node and the Jacobian of every edge (SX or MX inputs)."""
-    z, J_edge = {"root": q}, {}
+    z: dict[str, Any] = {"root": q}
+    J_edge: dict[str, Any] = {}
     frames = frame_nodes(tree)
     if isinstance(q, ca.MX) and frames:
-        out = kinematics_function(tree, frames)(q, P)
-        out = [out] if isinstance(out, ca.MX) else list(out)
+        called = kinematics_function(tree, frames)(q, P)
+        out = [called] if isinstance(called, ca.MX) else list(called)
         for i, c in enumerate(frames):
             z[c], J_edge[c] = out[2 * i], out[2 * i + 1]
     elif frames:
@@ -115,7 +117,7 @@ def build_graph(tree: Tree, fixed_only: bool = False) -> Graph:
 
     ``fixed_only`` leaves the learned leaves out (the terms training holds fixed).
     """
-    sym = ca.MX if has_learned(tree) and not fixed_only else ca.SX
+    sym: Any = ca.MX if has_learned(tree) and not fixed_only else ca.SX  # generic code below
     q = sym.sym("q", tree.robot.dof)
     P = sym.sym("params", tree.params.size)
     z, J_edge = forward(tree, q, P)

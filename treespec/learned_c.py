@@ -55,14 +55,10 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     src.append(_table(f"{prefix}_ia", ia, "int") + _table(f"{prefix}_ib", ib, "int"))
     src.append(_table(f"{prefix}_alpha", [W[f"chain.{m}.alpha"] for m in range(M)]))
     src.append(_table(f"{prefix}_beta", [W[f"chain.{m}.beta"] for m in range(M)]))
-    for key, th in (("s", "theta_s"), ("t", "theta_t")):
-        theta = [W[f"chain.{m}.{th}"] for m in range(M)]  # (D, nb) each
-        alpha = [W[f"chain.{m}.alpha"] for m in range(M)]  # (na, D) each
-        src.append(_table(f"{prefix}_t{key}", [t.T for t in theta]))  # [k][i]
-        src.append(_table(f"{prefix}_g{key}", [t.T[:, None, :] * a[None, :, :]
-                                               for t, a in zip(theta, alpha, strict=True)]))
-    for i in range(len(hidden)):
-        src.append(_table(f"{prefix}_W{i}", W[f"metric.W{i}"]) +
+    for key, th in (("s", "theta_s"), ("t", "theta_t")):  # (D, nb) each, stored [k][i]
+        src.append(_table(f"{prefix}_t{key}", [W[f"chain.{m}.{th}"].T for m in range(M)]))
+    for i in range(len(hidden)):  # transposed, [in][out]: the loops run along outputs
+        src.append(_table(f"{prefix}_W{i}", W[f"metric.W{i}"].T) +
                    _table(f"{prefix}_b{i}", W[f"metric.b{i}"]))
     for k in ("Wd", "bd", "Wo", "bo"):
         src.append(_table(f"{prefix}_{k}", W[f"metric.{k}"]))
@@ -73,11 +69,12 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     mlp = []
     for i in range(len(hidden)):
         inp = "w" if i == 0 else f"h{i - 1}"
-        mlp.append(f"  for (r = 0; r < {sizes[i + 1]}; ++r) {{\n"
-                   f"    double acc = {prefix}_b{i}[r];\n"
-                   f"    for (c = 0; c < {sizes[i]}; ++c) acc += {prefix}_W{i}[r * {sizes[i]} + c]"
-                   f" * {inp}[c];\n"
-                   f"    h{i}[r] = acc > 0.0 ? acc : 0.0;\n  }}\n")
+        out_n = sizes[i + 1]
+        mlp.append(f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = {prefix}_b{i}[r];\n"
+                   f"  for (c = 0; c < {sizes[i]}; ++c) {{\n"
+                   f"    const double x = {inp}[c], *col = {prefix}_W{i} + c * {out_n};\n"
+                   f"    for (r = 0; r < {out_n}; ++r) h{i}[r] += col[r] * x;\n  }}\n"
+                   f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = h{i}[r] > 0.0 ? h{i}[r] : 0.0;\n")
     last = f"h{len(hidden) - 1}"
     goal = (f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - {prefix}_wgoal[r];\n" if goal_const else
             f"  {prefix}_chain(arg[1] + {leaf.goal.param.offset}, wg, 0);\n"

@@ -7,6 +7,7 @@ literal becomes a constant. Both turn into CasADi expressions with ``sx``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -66,7 +67,7 @@ class Value:
     def size(self) -> int:
         return self.param.size if self.param else int(self.const.size)
 
-    def sx(self, P: ca.SX) -> ca.SX | ca.DM:
+    def sx(self, P: Any) -> Any:
         if self.param is not None:
             return P[self.param.offset:self.param.offset + self.param.size]
         return ca.DM(self.const)

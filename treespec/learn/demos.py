@@ -36,7 +36,7 @@ class Demo:
     qd: np.ndarray  # (T, dof)
 
 
-def _check(name: str, t, q, joints: list[str], robot, locked: set[str]) -> tuple:
+def _check(name: str, t, q, joints: list[str], robot, locked: set[str]) -> list[int]:
     if q.ndim != 2 or q.shape[1] != len(joints):
         raise DemoError(f"{name}: q has shape {q.shape}, expected (samples, {len(joints)}) for "
                         f"joints {joints}")
@@ -146,10 +146,10 @@ def _read_csv_dir(path: Path):
 
 def save_demos_npz(path: str | Path, joint_names: list[str], demos: list[tuple]) -> Path:
     """Write (t, q[, qd]) tuples in the .npz format above."""
-    arrays = {"joint_names": np.array(joint_names)}
+    arrays: dict[str, np.ndarray] = {"joint_names": np.array(joint_names)}
     for i, d in enumerate(demos):
         arrays[f"demo{i}_t"], arrays[f"demo{i}_q"] = d[0], d[1]
         if len(d) > 2:
             arrays[f"demo{i}_qd"] = d[2]
-    np.savez(path, **arrays)
+    np.savez(path, **arrays)  # type: ignore[arg-type]  # numpy's stub types **kwds as bool
     return Path(path)

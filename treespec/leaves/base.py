@@ -9,7 +9,7 @@ construction and ``Phi`` can be emitted for checks.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import casadi as ca
 
@@ -58,7 +58,7 @@ class Leaf:
     def metric(self, z: ca.SX, P: ca.SX) -> ca.SX:
         raise NotImplementedError
 
-    def evaluate(self, z: ca.SX, P: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+    def evaluate(self, z: Any, P: Any) -> tuple[Any, Any, Any]:
         """``(p, M, Phi)`` at ``z``: p = -grad Phi (n), M (n x n), Phi (scalar)."""
         zs = ca.SX.sym("z", self.dim)
         ps = ca.SX.sym("P", P.shape[0])

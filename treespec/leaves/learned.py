@@ -27,6 +27,8 @@ layer, in both.
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 import numpy as np
 
@@ -94,9 +96,9 @@ def _softplus(x):
     return ca.log1p(ca.exp(-ca.fabs(x))) + ca.fmax(x, 0)
 
 
-def chain(y, W: dict[str, np.ndarray], spec, n: int, jacobian: bool = True):
+def chain(y: Any, W: dict[str, np.ndarray], spec, n: int, jacobian: bool = True):
     """w = phi(y) and, when asked, J = dphi/dy (n x n), for one point (CasADi)."""
-    J = ca.MX.eye(n) if isinstance(y, ca.MX) else ca.SX.eye(n)
+    J: Any = ca.MX.eye(n) if isinstance(y, ca.MX) else ca.SX.eye(n)
     D = spec.features
     for m in range(spec.layers):
         g = lambda k, m=m: ca.DM(W[f"chain.{m}.{k}"])  # noqa: E731  (weight lookup)
@@ -143,7 +145,7 @@ def metric_factor(w, W: dict[str, np.ndarray], spec, n: int):
     for i in range(len(spec.hidden)):
         h = ca.fmax(ca.mtimes(ca.DM(W[f"metric.W{i}"]), h) + ca.DM(W[f"metric.b{i}"]), 0)
     diag = ca.fabs(ca.mtimes(ca.DM(W["metric.Wd"]), h) + ca.DM(W["metric.bd"])) + spec.metric_eps
-    off = ca.mtimes(ca.DM(W["metric.Wo"]), h) + ca.DM(W["metric.bo"]) if n > 1 else None
+    off: Any = ca.mtimes(ca.DM(W["metric.Wo"]), h) + ca.DM(W["metric.bo"]) if n > 1 else None
     L = type(w).zeros(n, n)
     k = 0
     for i in range(n):

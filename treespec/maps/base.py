@@ -10,7 +10,7 @@ use the robot's kinematics and give their value and Jacobian directly.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import casadi as ca
 
@@ -53,10 +53,10 @@ class EdgeMap:
         """Validate against the context; return the output dimension."""
         raise NotImplementedError
 
-    def expression(self, x: ca.SX, P: ca.SX) -> ca.SX:
+    def expression(self, x: Any, P: Any) -> Any:
         raise NotImplementedError
 
-    def forward(self, x: ca.SX, P: ca.SX) -> tuple[ca.SX, ca.SX]:
+    def forward(self, x: Any, P: Any) -> tuple[Any, Any]:
         """Child coordinates ``y`` (out_dim) and edge Jacobian ``dy/dx`` (out_dim x in_dim)."""
         xs = ca.SX.sym("x", self.in_dim)
         ps = ca.SX.sym("P", P.shape[0])
