@@ -160,7 +160,10 @@ class Policy:
 def _load_native(f: ca.Function, dof: int, n_par: int, extra_source: str = ""):
     from .native import NativeFunction, build_library
 
-    lib = build_library(f, ("-O2",), extra_source)
+    # learned leaves' loops vectorise only at -O3 with the machine's vector width (4x here);
+    # the library is built for, and cached on, the machine that calls it
+    flags = ("-O3", "-march=native") if extra_source else ("-O2",)
+    lib = build_library(f, flags, extra_source)
     return None if lib is None else NativeFunction(lib, f.name(), dof, n_par, dof)
 
 
