@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import EXAMPLES, ROOT
+from conftest import EXAMPLES, ROOT, tree_from_text
 
 from treespec import load, load_policy
 from treespec.cli import cli
@@ -91,6 +91,11 @@ def test_graph_layout_tells_leaf_kinds_apart():
     assert boxes["leaf:reach"][3] == "fixed"
     assert boxes["leaf:reach"][1] == boxes["node:hand"][1] + 1
     assert "R^3, frame_point" in boxes["node:hand"][2]
+    learned = tree_from_text("treespec: 1\nname: x\nrobot: {dof: 2}\nleaves:\n"
+                             "  f: {node: root, type: learned, goal: [0, 0]}\n")
+    boxes = tree_layout(learned)
+    assert boxes["leaf:f"][3] == "learned" and boxes["latent:f"][3] == "latent"
+    assert boxes["latent:f"][1] == boxes["leaf:f"][1] + 1
 
 
 def test_saved_policy_round_trip(tmp_path, rng):

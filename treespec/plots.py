@@ -39,6 +39,9 @@ def tree_layout(tree) -> dict[str, tuple[float, float, str, str]]:
             leaf = tree.leaves[leaf_name]
             kind = "learned" if leaf.learnable else "fixed"
             boxes[f"leaf:{leaf_name}"] = (slot[0], depth + 1, f"{leaf_name}\n{leaf.type}", kind)
+            if leaf.learnable:  # the latent child d_k reached by phi (paper Fig. 3)
+                boxes[f"latent:{leaf_name}"] = (slot[0], depth + 2,
+                                                f"latent\nR^{leaf.dim}, phi", "latent")
             xs.append(slot[0])
             slot[0] += 1
         if not xs:
@@ -61,9 +64,14 @@ def draw_tree(tree, path: str | Path) -> Path:
     fig, ax = plt.subplots(figsize=(max(4, 1.9 * width), max(3, 1.3 * height)))
     for key, (x, y, _, _) in boxes.items():
         kind, name = key.split(":", 1)
-        parent = tree.leaves[name].node if kind == "leaf" else tree.nodes[name].parent
-        if parent is not None:
-            px, py, *_ = boxes[f"node:{parent}"]
+        if kind == "latent":
+            parent_key: str | None = f"leaf:{name}"
+        elif kind == "leaf":
+            parent_key = f"node:{tree.leaves[name].node}"
+        else:
+            parent_key = f"node:{tree.nodes[name].parent}" if tree.nodes[name].parent else None
+        if parent_key is not None:
+            px, py, *_ = boxes[parent_key]
             ax.plot([px, x], [py, y], color="#555555", lw=1, zorder=1)
     for x, y, label, kind in boxes.values():
         ax.text(x, y, label, ha="center", va="center", fontsize=8, zorder=2,
