@@ -8,6 +8,11 @@ from .base import EdgeMap, MapContext
 
 class FrameMap(EdgeMap):
     from_config = True
+    dim: int  # the output dimension, fixed per subclass
+
+    def check(self, ctx: MapContext) -> int:
+        self.check_frame(ctx)
+        return self.dim
 
     def check_frame(self, ctx: MapContext) -> None:
         issues = []

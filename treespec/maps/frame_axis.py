@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .base import MapContext
 from .frame import FrameMap
 
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -15,10 +14,7 @@ AXES = {"x": 0, "y": 1, "z": 2}
 
 class FrameAxis(FrameMap):
     type = "frame_axis"
-
-    def check(self, ctx: MapContext) -> int:
-        self.check_frame(ctx)
-        return 3
+    dim = 3
 
     def forward_config(self, kin, P):
         R, _, jid = kin.frame(self.spec.frame)

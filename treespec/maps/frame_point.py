@@ -8,16 +8,12 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .base import MapContext
 from .frame import FrameMap
 
 
 class FramePoint(FrameMap):
     type = "frame_point"
-
-    def check(self, ctx: MapContext) -> int:
-        self.check_frame(ctx)
-        return 3
+    dim = 3
 
     def forward_config(self, kin, P):
         R, p, jid = kin.frame(self.spec.frame)

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .base import MapContext
 from .frame import FrameMap
 
 
@@ -17,10 +16,7 @@ def _rows(R: ca.SX) -> ca.SX:
 
 class FrameRotation(FrameMap):
     type = "frame_rotation"
-
-    def check(self, ctx: MapContext) -> int:
-        self.check_frame(ctx)
-        return 9
+    dim = 9
 
     def forward_config(self, kin, P):
         R, _, jid = kin.frame(self.spec.frame)
