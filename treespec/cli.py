@@ -141,6 +141,75 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
     click.echo(f"wrote {result.weights}, {out / 'loss.csv'}")
 
 
+def _load_demos(tree, path: Path | None):
+    if path is None:
+        return []
+    from .learn.demos import load_demos
+
+    spec = tree.source.spec
+    return load_demos(path, tree.robot, getattr(spec.robot, "locked", {}),
+                      spec.train.savgol_window, spec.train.savgol_order)
+
+
+@cli.command("rollout")
+@spec_arg
+@click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@click.option("--q0", "q0", multiple=True, required=True,
+              help="a start 'q1,q2,...' (repeatable), or a .npy/.csv file of starts")
+@click.option("--duration", default=5.0, show_default=True, help="seconds")
+@click.option("--dt", default=0.01, show_default=True, help="integration step (s)")
+@click.option("--method", type=click.Choice(["rk4", "euler"]), default="rk4", show_default=True)
+@click.option("--param", "params", multiple=True, help="NAME=V1,V2,... (repeatable)")
+@click.option("--demos", type=click.Path(path_type=Path), default=None,
+              help="demonstrations to draw beside the rollouts")
+@click.option("--frame", default=None, help="end-effector frame (default: the attractor's)")
+@click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
+              required=True)
+@reports_errors
+def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, out) -> None:
+    """Integrate qd = pi(q) from one or many starts; write trajectories and plots."""
+    from .evaluate import parse_params, parse_starts, run_rollout
+    from .tree import load
+
+    tree = load(spec)
+    policy = tree.compile(weights=weights)
+    starts = parse_starts(list(q0), tree.robot.dof)
+    summary = run_rollout(tree, policy, starts, duration, dt, method,
+                          parse_params(list(params), tree.params), out, _load_demos(tree, demos),
+                          frame)
+    click.echo(f"{summary['starts']} rollouts x {summary['steps']} {method} steps of {dt} s; "
+               f"wrote " + ", ".join(summary["files"]))
+
+
+@cli.command("evaluate")
+@spec_arg
+@click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@click.option("--demos", type=click.Path(path_type=Path), required=True)
+@click.option("--starts", "starts", multiple=True,
+              help="novel starts for the success rate: 'q1,...' or a .npy/.csv file")
+@click.option("--duration", default=10.0, show_default=True)
+@click.option("--dt", default=0.01, show_default=True)
+@click.option("--tolerance", default=0.02, show_default=True, help="goal distance for success")
+@click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
+              required=True)
+@reports_errors
+def evaluate_cmd(spec, weights, demos, starts, duration, dt, tolerance, out) -> None:
+    """Position and orientation error against DEMOS; success rate from novel starts."""
+    from .evaluate import parse_starts, run_evaluate
+    from .tree import load
+
+    tree = load(spec)
+    policy = tree.compile(weights=weights)
+    Q0 = parse_starts(list(starts), tree.robot.dof) if starts else None
+    report = run_evaluate(tree, policy, _load_demos(tree, demos), Q0, duration, dt, tolerance,
+                          out)
+    click.echo(f"position error {report['position_error']:.4f} m, orientation error "
+               f"{report['orientation_error']:.4f} rad over {len(report['demos'])} demos")
+    if report["success_rate"] is not None:
+        click.echo(f"success {report['success_rate']:.0%} of {len(report['outcomes'])} starts")
+    click.echo(f"wrote {out / 'metrics.json'}")
+
+
 @cli.command()
 def schema() -> None:
     """Print the JSON schema of the spec format."""

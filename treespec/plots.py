@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from .errors import TreespecError
 
 COLORS = {"root": "#f4d58d", "node": "#ffffff", "fixed": "#d0d0d0", "learned": "#8ab6e8",
@@ -89,5 +91,59 @@ def draw_tree(tree, path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def plot_paths(positions: np.ndarray, path: str | Path, demos: list[np.ndarray] | None = None,
+               scene=None, title: str = "") -> Path:
+    """End-effector paths in 3-D: rollouts (T, N, 3) solid with their starts marked,
+    demonstrations (each (T, 3)) dashed, scene objects' centres as crosses."""
+    plt = _pyplot()
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    for d in demos or []:
+        ax.plot(d[:, 0], d[:, 1], d[:, 2], "--", color="#999999", lw=1)
+    for i in range(positions.shape[1]):
+        p = positions[:, i]
+        ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.5)
+        ax.scatter(*p[0], marker="o", s=25, color="black")
+    for name, obj in (scene or {}).items():
+        ax.scatter(*obj.position, marker="x", s=40, color="red")
+        ax.text(*obj.position, name, fontsize=7)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title(title or "end-effector paths (dashed: demonstrations, dots: starts)",
+                 fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_joints(t: np.ndarray, Q: np.ndarray, names: list[str], path: str | Path,
+                lower=None, upper=None) -> Path:
+    """Joint trajectories (T, N, dof), one panel per joint, limits dotted."""
+    plt = _pyplot()
+    dof = Q.shape[-1]
+    cols = min(dof, 4)
+    rows = (dof + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(3 * cols, 2.2 * rows), squeeze=False)
+    for j in range(rows * cols):
+        ax = axes[j // cols][j % cols]
+        if j >= dof:
+            ax.axis("off")
+            continue
+        ax.plot(t, Q[:, :, j], lw=1)
+        for lim in (lower, upper):
+            if lim is not None and np.isfinite(lim[j]):
+                ax.axhline(lim[j], ls=":", color="gray")
+        ax.set_title(names[j], fontsize=8)
+        ax.tick_params(labelsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

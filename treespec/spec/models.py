@@ -226,6 +226,35 @@ class TrainSpec(Model):
                                                       description="joint_space MLP layers")
 
 
+# -------------------------------------------------------------------- scene
+class BoxObject(Model):
+    """A box of full side lengths ``size`` (m) centred at ``position``, rotated by ``rpy``."""
+
+    type: Literal["box"]
+    size: Annotated[list[Positive], Field(min_length=3, max_length=3)]
+    position: Annotated[Vector, Field(min_length=3, max_length=3)]
+    rpy: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+
+
+class SphereObject(Model):
+    type: Literal["sphere"]
+    radius: Positive
+    position: Annotated[Vector, Field(min_length=3, max_length=3)]
+
+
+class CylinderObject(Model):
+    """A cylinder along its local z axis."""
+
+    type: Literal["cylinder"]
+    radius: Positive
+    length: Positive
+    position: Annotated[Vector, Field(min_length=3, max_length=3)]
+    rpy: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+
+
+SceneObject = Annotated[BoxObject | SphereObject | CylinderObject, Field(discriminator="type")]
+
+
 # --------------------------------------------------------------------- spec
 class Spec(Model):
     """A whole treespec file."""
@@ -238,3 +267,5 @@ class Spec(Model):
     nodes: dict[Name, NodeSpec] = Field(default_factory=dict)
     leaves: dict[Name, LeafSpec] = Field(min_length=1)
     train: TrainSpec = Field(default_factory=TrainSpec)
+    scene: dict[Name, SceneObject] = Field(default_factory=dict, description="objects for "
+                                           "collision checks in evaluation (world frame)")
