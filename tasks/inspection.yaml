@@ -1,0 +1,35 @@
+# yaml-language-server: $schema=../schemas/treespec.schema.json
+# Pick on one side of the table, pass a narrow gate in the middle, place in a bowl.
+# Demonstrations: inspection_demos.npz, made by make_demos.py (see docs/tasks.md).
+treespec: 1
+name: inspection
+robot:
+  urdf: panda
+  joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
+           panda_joint7]
+  locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
+root: {regularization: 0.02}
+parameters:
+  goal: [0.5, 0.35, 0.14]
+nodes:
+  hand: {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
+  left_tip: {parent: root, map: {type: frame_point, frame: panda_leftfinger, offset: [0, 0, 0.05]}}
+  right_tip: {parent: root, map: {type: frame_point, frame: panda_rightfinger, offset: [0, 0, 0.05]}}
+  hand_z: {parent: root, map: {type: frame_axis, frame: panda_hand, axis: z}}
+  hand_x: {parent: root, map: {type: frame_axis, frame: panda_hand, axis: x}}
+leaves:
+  # the hand-designed default: pull the hand in a straight line to the goal pose (metric 10 I)
+  reach: {node: hand, type: attractor, goal: $goal, metric: 10.0}
+  point_z: {node: hand_z, type: attractor, goal: [0, 0, -1], metric: 10.0}
+  point_x: {node: hand_x, type: attractor, goal: [1, 0, 0], metric: 10.0}
+  limits: {node: root, type: joint_limits, margin: 0.05}
+  learned_hand: {node: hand, type: learned, goal: $goal, layers: 6, features: 100}
+  learned_left: {node: left_tip, type: learned, goal: [0.4998, 0.3095, 0.1321], layers: 6, features: 100}
+  learned_right: {node: right_tip, type: learned, goal: [0.4998, 0.3895, 0.1321], layers: 6, features: 100}
+train: {demos: inspection_demos.npz, epochs: 150, lr: 2.0e-3, batch_size: 256, patience: 20,
+        single_link: learned_hand}
+scene:
+  table: {type: box, size: [1.4, 1.6, 0.05], position: [0.4, 0.0, -0.025]}
+  post_near: {type: box, size: [0.06, 0.06, 0.5], position: [0.3, 0.0, 0.25]}
+  post_far: {type: box, size: [0.06, 0.06, 0.5], position: [0.7, 0.0, 0.25]}
+  bowl: {type: cylinder, radius: 0.07, length: 0.04, position: [0.5, 0.35, 0.02]}

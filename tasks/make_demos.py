@@ -1,0 +1,142 @@
+"""Make the three Panda tasks: their specs and their synthetic demonstrations.
+
+    python tasks/make_demos.py [--check]
+
+For each task it writes ``tasks/<task>.yaml`` (the spec with its scene) and
+``tasks/<task>_demos.npz`` (14 / 9 / 12 demonstrations, as in the paper). The
+demonstrations come from :mod:`treespec.demonstrator` (an intent in task space
+tracked by differential IK with a null-space preference of its own per
+demonstration), never from a treespec policy; each is checked collision-free,
+inside the joint limits with a 0.05 rad margin and tracked to 2 cm, else
+redrawn. The fingertip goals of the spec are where the demonstrations end.
+Fixed seeds: the files are reproducible.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(ROOT))
+
+from treespec.demonstrator import Demonstrator, Intent  # noqa: E402
+from treespec.learn.demos import save_demos_npz  # noqa: E402
+from treespec.scene import CollisionChecker  # noqa: E402
+from treespec.spec import load_spec_text  # noqa: E402
+from treespec.tree import build_tree  # noqa: E402
+
+REST = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+DOWN = np.array([np.pi, 0.0, 0.0])  # hand pointing down, fingers along y
+FORWARD = np.array([0.0, np.pi / 2, 0.0])  # hand pointing along +x
+TABLE = "  table: {type: box, size: [1.4, 1.6, 0.05], position: [0.4, 0.0, -0.025]}\n"
+
+TASKS = {
+    "inspection": dict(
+        doc="Pick on one side of the table, pass a narrow gate in the middle, place in a bowl.",
+        count=14, goal=[0.5, 0.35, 0.14], goal_rpy=DOWN, axes=([0, 0, -1], [1, 0, 0]),
+        start=[0.45, -0.35, 0.14], start_rpy=DOWN, spread=[0.04, 0.04, 0.02],
+        via=[[0.45, -0.25, 0.3], [0.5, 0.0, 0.3], [0.5, 0.25, 0.25]], duration=5.0,
+        scene=TABLE + "  post_near: {type: box, size: [0.06, 0.06, 0.5], position: [0.3, 0.0, 0.25]}\n"
+        "  post_far: {type: box, size: [0.06, 0.06, 0.5], position: [0.7, 0.0, 0.25]}\n"
+        "  bowl: {type: cylinder, radius: 0.07, length: 0.04, position: [0.5, 0.35, 0.02]}\n"),
+    "placing1": dict(
+        doc="From the lower shelf to the top shelf, the hand pointing into the shelf.",
+        count=9, goal=[0.62, 0.0, 0.62], goal_rpy=FORWARD, axes=([1, 0, 0], [0, 0, -1]),
+        start=[0.6, 0.0, 0.33], start_rpy=FORWARD, spread=[0.03, 0.08, 0.02],
+        via=[[0.45, 0.0, 0.36], [0.42, 0.0, 0.6]], duration=5.0,
+        scene=TABLE + "  lower_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.2]}\n"
+        "  upper_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.5]}\n"),
+    "placing2": dict(
+        doc="From the table, turning the hand a quarter turn, onto a shelf.",
+        count=12, goal=[0.65, 0.1, 0.42], goal_rpy=FORWARD, axes=([1, 0, 0], [0, 0, -1]),
+        start=[0.45, -0.3, 0.12], start_rpy=DOWN, spread=[0.04, 0.04, 0.02],
+        via=[[0.5, -0.1, 0.35]], duration=4.5,
+        scene=TABLE + "  board: {type: box, size: [0.25, 0.6, 0.02], position: [0.8, 0.1, 0.3]}\n"),
+}
+
+SPEC = """# yaml-language-server: $schema=../schemas/treespec.schema.json
+# {doc}
+# Demonstrations: {name}_demos.npz, made by make_demos.py (see docs/tasks.md).
+treespec: 1
+name: {name}
+robot:
+  urdf: panda
+  joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
+           panda_joint7]
+  locked: {{panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}}
+root: {{regularization: 0.02}}
+parameters:
+  goal: {goal}
+nodes:
+  hand: {{parent: root, map: {{type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}}}
+  left_tip: {{parent: root, map: {{type: frame_point, frame: panda_leftfinger, offset: [0, 0, 0.05]}}}}
+  right_tip: {{parent: root, map: {{type: frame_point, frame: panda_rightfinger, offset: [0, 0, 0.05]}}}}
+  hand_z: {{parent: root, map: {{type: frame_axis, frame: panda_hand, axis: z}}}}
+  hand_x: {{parent: root, map: {{type: frame_axis, frame: panda_hand, axis: x}}}}
+leaves:
+  # the hand-designed default: pull the hand in a straight line to the goal pose (metric 10 I)
+  reach: {{node: hand, type: attractor, goal: $goal, metric: 10.0}}
+  point_z: {{node: hand_z, type: attractor, goal: {zaxis}, metric: 10.0}}
+  point_x: {{node: hand_x, type: attractor, goal: {xaxis}, metric: 10.0}}
+  limits: {{node: root, type: joint_limits, margin: 0.05}}
+  learned_hand: {{node: hand, type: learned, goal: $goal, layers: 6, features: 100}}
+  learned_left: {{node: left_tip, type: learned, goal: {left}, layers: 6, features: 100}}
+  learned_right: {{node: right_tip, type: learned, goal: {right}, layers: 6, features: 100}}
+train: {{demos: {name}_demos.npz, epochs: 150, lr: 2.0e-3, batch_size: 256, patience: 20,
+        single_link: learned_hand}}
+scene:
+{scene}"""
+
+
+def spec_text(name: str, task: dict, left, right) -> str:
+    r = lambda v: "[" + ", ".join(f"{x:.4f}" for x in v) + "]"  # noqa: E731
+    return SPEC.format(name=name, doc=task["doc"], goal=task["goal"], zaxis=task["axes"][0],
+                       xaxis=task["axes"][1], left=r(left), right=r(right),
+                       scene=task["scene"].rstrip("\n") + "\n")
+
+
+def make_task(name: str, task: dict, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    placeholder = spec_text(name, task, [0, 0, 0], [0, 0, 0])
+    tree = build_tree(load_spec_text(placeholder, f"{name}.yaml", HERE))
+    demonstrator = Demonstrator(tree, checker=CollisionChecker.from_tree(tree))
+    demos, rejected = [], 0
+    while len(demos) < task["count"]:
+        if rejected > 20 * task["count"]:
+            raise RuntimeError(f"{name}: too many rejected demonstrations")
+        pref = REST + rng.uniform(-0.7, 0.7, 7) * np.array([1, 0.3, 1, 0.3, 1, 0.3, 1])
+        start = np.array(task["start"]) + rng.uniform(-1, 1, 3) * task["spread"]
+        yaw = np.array([0.0, 0.0, rng.uniform(-0.3, 0.3)])
+        intent = Intent(start, [np.array(v) for v in task["via"]], np.array(task["goal"]),
+                        task["start_rpy"] + yaw, task["goal_rpy"],
+                        task["duration"] * rng.uniform(0.9, 1.1), pref)
+        demo = demonstrator.run(intent, pref)
+        problems = demonstrator.check(demo)
+        if problems:
+            rejected += 1
+            continue
+        demos.append(demo)
+    finals = np.array([d.q[-1] for d in demos])
+    policy = tree.compile(native=False)  # for the finger points' positions (task maps)
+    left = np.mean([policy.task("left_tip", q)[0] for q in finals], axis=0)
+    right = np.mean([policy.task("right_tip", q)[0] for q in finals], axis=0)
+    (HERE / f"{name}.yaml").write_text(spec_text(name, task, left, right))
+    save_demos_npz(HERE / f"{name}_demos.npz", tree.robot.joint_names,
+                   [(d.t, d.q) for d in demos])
+    return demos, rejected
+
+
+def main() -> None:
+    for i, (name, task) in enumerate(TASKS.items()):
+        demos, rejected = make_task(name, task, seed=i)
+        lengths = [len(d.t) for d in demos]
+        print(f"{name}: {len(demos)} demonstrations ({rejected} redrawn), {min(lengths)}-"
+              f"{max(lengths)} samples, worst tracking {max(d.tracking_error for d in demos):.4f} m")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,34 @@
+# yaml-language-server: $schema=../schemas/treespec.schema.json
+# From the lower shelf to the top shelf, the hand pointing into the shelf.
+# Demonstrations: placing1_demos.npz, made by make_demos.py (see docs/tasks.md).
+treespec: 1
+name: placing1
+robot:
+  urdf: panda
+  joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
+           panda_joint7]
+  locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
+root: {regularization: 0.02}
+parameters:
+  goal: [0.62, 0.0, 0.62]
+nodes:
+  hand: {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
+  left_tip: {parent: root, map: {type: frame_point, frame: panda_leftfinger, offset: [0, 0, 0.05]}}
+  right_tip: {parent: root, map: {type: frame_point, frame: panda_rightfinger, offset: [0, 0, 0.05]}}
+  hand_z: {parent: root, map: {type: frame_axis, frame: panda_hand, axis: z}}
+  hand_x: {parent: root, map: {type: frame_axis, frame: panda_hand, axis: x}}
+leaves:
+  # the hand-designed default: pull the hand in a straight line to the goal pose (metric 10 I)
+  reach: {node: hand, type: attractor, goal: $goal, metric: 10.0}
+  point_z: {node: hand_z, type: attractor, goal: [1, 0, 0], metric: 10.0}
+  point_x: {node: hand_x, type: attractor, goal: [0, 0, -1], metric: 10.0}
+  limits: {node: root, type: joint_limits, margin: 0.05}
+  learned_hand: {node: hand, type: learned, goal: $goal, layers: 6, features: 100}
+  learned_left: {node: left_tip, type: learned, goal: [0.6262, 0.0388, 0.6210], layers: 6, features: 100}
+  learned_right: {node: right_tip, type: learned, goal: [0.6263, -0.0412, 0.6210], layers: 6, features: 100}
+train: {demos: placing1_demos.npz, epochs: 150, lr: 2.0e-3, batch_size: 256, patience: 20,
+        single_link: learned_hand}
+scene:
+  table: {type: box, size: [1.4, 1.6, 0.05], position: [0.4, 0.0, -0.025]}
+  lower_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.2]}
+  upper_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.5]}
