@@ -25,7 +25,7 @@ test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
 
 lint: $(STAMP)
-	$(BIN)/ruff check treespec tests benchmarks
+	$(BIN)/ruff check treespec tests benchmarks tasks
 	$(BIN)/mypy treespec
 
 schema: $(STAMP)

@@ -134,8 +134,9 @@ def main() -> None:
     for i, (name, task) in enumerate(TASKS.items()):
         demos, rejected = make_task(name, task, seed=i)
         lengths = [len(d.t) for d in demos]
+        worst = max(d.tracking_error for d in demos)
         print(f"{name}: {len(demos)} demonstrations ({rejected} redrawn), {min(lengths)}-"
-              f"{max(lengths)} samples, worst tracking {max(d.tracking_error for d in demos):.4f} m")
+              f"{max(lengths)} samples, worst tracking {worst:.4f} m")
 
 
 if __name__ == "__main__":
