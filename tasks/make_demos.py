@@ -86,8 +86,8 @@ leaves:
   learned_hand: {{node: hand, type: learned, goal: $goal, layers: 6, features: 100}}
   learned_left: {{node: left_tip, type: learned, goal: {left}, layers: 6, features: 100}}
   learned_right: {{node: right_tip, type: learned, goal: {right}, layers: 6, features: 100}}
-train: {{demos: {name}_demos.npz, epochs: 150, lr: 2.0e-3, batch_size: 256, patience: 20,
-        single_link: learned_hand}}
+train: {{demos: {name}_demos.npz, trim: 0.2, epochs: 150, lr: 2.0e-3, batch_size: 256,
+        patience: 20, single_link: learned_hand}}
 scene:
 {scene}"""
 

@@ -26,8 +26,8 @@ leaves:
   learned_hand: {node: hand, type: learned, goal: $goal, layers: 6, features: 100}
   learned_left: {node: left_tip, type: learned, goal: [0.6262, 0.0388, 0.6210], layers: 6, features: 100}
   learned_right: {node: right_tip, type: learned, goal: [0.6263, -0.0412, 0.6210], layers: 6, features: 100}
-train: {demos: placing1_demos.npz, epochs: 150, lr: 2.0e-3, batch_size: 256, patience: 20,
-        single_link: learned_hand}
+train: {demos: placing1_demos.npz, trim: 0.2, epochs: 150, lr: 2.0e-3, batch_size: 256,
+        patience: 20, single_link: learned_hand}
 scene:
   table: {type: box, size: [1.4, 1.6, 0.05], position: [0.4, 0.0, -0.025]}
   lower_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.2]}

@@ -144,11 +144,9 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
 def _load_demos(tree, path: Path | None):
     if path is None:
         return []
-    from .learn.demos import load_demos
+    from .learn.demos import load_spec_demos
 
-    spec = tree.source.spec
-    return load_demos(path, tree.robot, getattr(spec.robot, "locked", {}),
-                      spec.train.savgol_window, spec.train.savgol_order)
+    return load_spec_demos(tree, path)
 
 
 @cli.command("rollout")

@@ -115,17 +115,26 @@ class Demonstrator:
         qd = Jpinv @ v + (np.eye(len(q)) - Jpinv @ J) @ (c.null_gain * (q_pref - q))
         return qd, np.linalg.norm(x_des - x)
 
+    def settle(self, position, rpy, q_pref, q_seed, seconds: float | None = None) -> np.ndarray:
+        """A configuration with the tracked point at ``position`` and the frame at ``rpy``,
+        reached by the IK from ``q_seed`` under the null-space preference ``q_pref``."""
+        from scipy.spatial.transform import Rotation
+
+        c = self.config
+        R = Rotation.from_euler("xyz", rpy).as_matrix()
+        q = np.array(q_seed, dtype=float)
+        for _ in range(int((seconds or c.settle) / c.dt)):
+            qd, _ = self._step(q, np.asarray(position), np.zeros(3), R, np.zeros(3), q_pref)
+            q = q + c.dt * qd
+        return q
+
     def run(self, intent: Intent, q_seed: np.ndarray) -> Demonstration:
         """Settle at the start pose from ``q_seed``, then track the intent."""
         from scipy.spatial.transform import Rotation
 
         c = self.config
         spline, rot = intent_path(intent)
-        q = np.array(q_seed, dtype=float)
-        R0 = rot(0.0)
-        for _ in range(int(c.settle / c.dt)):
-            qd, _ = self._step(q, spline(0.0), np.zeros(3), R0, np.zeros(3), intent.q_pref)
-            q = q + c.dt * qd
+        q = self.settle(spline(0.0), intent.start_rpy, intent.q_pref, q_seed)
         steps = int(round(intent.duration / c.dt))
         T = intent.duration
         ts, qs, poses, worst = [], [], [], 0.0

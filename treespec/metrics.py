@@ -100,25 +100,32 @@ class Outcome:
         return {**asdict(self), "success": self.success}
 
 
-def goal_errors(policy, tree, q: np.ndarray, **params) -> dict[str, float]:
-    """Distance to the goal of every attractor and learned leaf, at q."""
-    P = policy.params.pack(params) if params else policy.params.defaults
+def goal_errors(tasks, tree, q: np.ndarray, **params) -> dict[str, float]:
+    """Distance to the goal of every attractor and learned leaf, at q.
+
+    ``tasks`` is a compiled policy of the tree, used for its task maps only.
+    """
+    P = tasks.params.pack(params) if params else tasks.params.defaults
     out = {}
     for name, leaf in tree.leaves.items():
         if leaf.type in ("attractor", "learned"):
-            z, _ = policy.task(leaf.node, q, **params)
+            z, _ = tasks.task(leaf.node, q, **params)
             out[name] = float(np.linalg.norm(z - leaf.goal.numeric(P)))
     return out
 
 
 def success_from(policy, tree, starts: np.ndarray, duration: float, dt: float,
-                 tolerance: float, checker=None, **params) -> list[Outcome]:
-    """Roll out from each start (batched); judge goals, collisions (``checker``) and limits."""
+                 tolerance: float, checker=None, tasks=None, **params) -> list[Outcome]:
+    """Roll out from each start (batched); judge goals, collisions (``checker``) and limits.
+
+    ``tasks``: a compiled policy of the tree for the goals' task maps when ``policy`` has
+    none (the joint-space baseline); default ``policy`` itself.
+    """
     traj = rollout(policy, np.atleast_2d(starts), duration, dt, "rk4", **params)
     outcomes = []
     for i in range(traj.shape[1]):
         path = traj[:, i]
-        errors = goal_errors(policy, tree, path[-1], **params)
+        errors = goal_errors(tasks or policy, tree, path[-1], **params)
         free = checker is None or checker.first_collision(path) is None
         outcomes.append(Outcome(all(e <= tolerance for e in errors.values()), free,
                                 within_limits(tree.robot, path), errors))

@@ -79,6 +79,23 @@ def savgol_velocity(t: np.ndarray, q: np.ndarray, window: int, order: int, name:
     return savgol_filter(q, window, order, deriv=1, delta=float(dt.mean()), axis=0)
 
 
+def trim_start(demo: Demo, fraction: float) -> Demo:
+    """Drop the samples before the joint speed first reaches ``fraction`` of its peak."""
+    if fraction <= 0:
+        return demo
+    speed = np.linalg.norm(demo.qd, axis=1)
+    first = int(np.argmax(speed >= fraction * speed.max()))
+    return Demo(demo.name, demo.t[first:] - demo.t[first], demo.q[first:], demo.qd[first:])
+
+
+def load_spec_demos(tree, path: str | Path) -> list[Demo]:
+    """Demonstrations read with the settings of the spec's ``train:`` section."""
+    t = tree.source.spec.train
+    demos = load_demos(path, tree.robot, getattr(tree.source.spec.robot, "locked", {}),
+                       t.savgol_window, t.savgol_order)
+    return [trim_start(d, t.trim) for d in demos]
+
+
 def load_demos(path: str | Path, robot, locked=(), window: int = 9, order: int = 3) -> list[Demo]:
     path = Path(path)
     if not path.exists():

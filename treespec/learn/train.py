@@ -19,7 +19,7 @@ import torch
 from ..errors import TreespecError
 from ..weights import Weights, save_weights
 from .data import TrainingData, build_training_data
-from .demos import load_demos
+from .demos import load_spec_demos
 from .joint_space import build_mlp, mlp_weights
 from .modules import LearnedLeafModule
 from .objectives import end_to_end_loss, independent_loss, joint_space_loss
@@ -151,11 +151,7 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     device = _device(config.device)
     names = _learned(tree, config)
     if data is None:
-        spec_train = tree.source.spec.train
-        locked = getattr(tree.source.spec.robot, "locked", {})
-        demos = load_demos(demos_path, tree.robot, locked, spec_train.savgol_window,
-                           spec_train.savgol_order)
-        data = build_training_data(tree, demos)
+        data = build_training_data(tree, load_spec_demos(tree, demos_path))
     data = data.to(device)
     modules = {k: LearnedLeafModule(tree.leaves[k].spec, tree.leaves[k].dim,
                                     tree.leaves[k].weights).to(device) for k in names}

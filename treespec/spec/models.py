@@ -220,6 +220,9 @@ class TrainSpec(Model):
     validation: Annotated[float, Field(ge=0, lt=1)] = 0.1
     patience: Annotated[int, Field(ge=1)] = 50
     seed: Annotated[int, Field(ge=0)] = 0
+    trim: Annotated[float, Field(ge=0, lt=1)] = Field(
+        0.0, description="drop each demonstration's first samples, until its joint speed "
+        "reaches this fraction of its peak (a velocity policy cannot start from rest)")
     savgol_window: Annotated[int, Field(ge=3)] = 9
     savgol_order: Annotated[int, Field(ge=1)] = 3
     hidden: list[Annotated[int, Field(ge=1)]] = Field(default_factory=lambda: [256, 256],

@@ -1,0 +1,200 @@
+"""Benchmark: the paper's comparison on the three Panda tasks (its Fig. 5).
+
+Trains every mode (end_to_end, independent, single_link, joint_space) on every
+task over several seeds, and measures on each trained policy:
+  - position and orientation error of the hand against every demonstration,
+    rolling out from the demonstration's first configuration at its time
+    stamps (treespec.metrics);
+  - success over 10 novel starts per task: every goal (hand point, both finger
+    points, the two hand axes) within TOLERANCE after DURATION seconds, no
+    collision with the scene (Pinocchio + coal), joint limits respected.
+Writes docs/results.md (median and interquartile range per task, mode and
+metric) and docs/results_tasks.png (box plots).
+
+    python benchmarks/bench_tasks.py [--seeds 5] [--epochs 60] [--tasks inspection,...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tasks"))
+
+MODES = ("end_to_end", "independent", "single_link", "joint_space")
+METRICS = ("position_error", "orientation_error", "success")
+TOLERANCE = 0.03  # m for points; the axes' goals are unit vectors (about rad)
+DURATION = 12.0  # s of rollout from a novel start
+NOVEL = 10
+
+
+def novel_starts(name: str, tree, n: int = NOVEL, seed: int = 100) -> np.ndarray:
+    """Starts the demonstrations never used: the start region widened by half, new
+    null-space preferences; collision-free and inside the limits."""
+    from make_demos import REST, TASKS
+
+    from treespec.demonstrator import Demonstrator
+    from treespec.scene import CollisionChecker
+
+    task = TASKS[name]
+    checker = CollisionChecker.from_tree(tree)
+    dem = Demonstrator(tree, checker=checker)
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        pref = REST + rng.uniform(-0.7, 0.7, 7) * np.array([1, 0.3, 1, 0.3, 1, 0.3, 1])
+        pos = np.array(task["start"]) + rng.uniform(-1.5, 1.5, 3) * task["spread"]
+        rpy = task["start_rpy"] + np.array([0.0, 0.0, rng.uniform(-0.45, 0.45)])
+        q = dem.settle(pos, rpy, pref, pref)
+        inside = np.all(q > tree.robot.lower + 0.05) and np.all(q < tree.robot.upper - 0.05)
+        if inside and not checker.collides(q):
+            out.append(q)
+    return np.array(out)
+
+
+def evaluate_run(name, tree, demos, weights, mode, starts, checker) -> dict:
+    from treespec.learn.joint_space import load_joint_space
+    from treespec.metrics import score_demonstrations, success_from
+
+    kinematics = tree.compile(native=False)
+    policy = load_joint_space(weights) if mode == "joint_space" else tree.compile(weights=weights)
+    scores = score_demonstrations(policy, tree, demos, "panda_hand")
+    outcomes = success_from(policy, tree, starts, DURATION, 0.02, TOLERANCE, checker,
+                            tasks=kinematics)
+    return {"position_error": float(np.mean([s.position_error for s in scores])),
+            "orientation_error": float(np.mean([s.orientation_error for s in scores])),
+            "success": float(np.mean([o.success for o in outcomes])),
+            "reached": float(np.mean([o.reached for o in outcomes])),
+            "collision_free": float(np.mean([o.collision_free for o in outcomes]))}
+
+
+def run(tasks, seeds, epochs, modes=MODES, progress=False) -> list[dict]:
+    """Train and evaluate; one row per (task, mode, seed)."""
+    from treespec import load
+    from treespec.learn.data import build_training_data
+    from treespec.learn.demos import load_spec_demos
+    from treespec.learn.train import TrainConfig, train
+    from treespec.scene import CollisionChecker
+
+    rows = []
+    for name in tasks:
+        tree = load(ROOT / "tasks" / f"{name}.yaml")
+        demos = load_spec_demos(tree, ROOT / "tasks" / f"{name}_demos.npz")
+        data = build_training_data(tree, demos)
+        starts = novel_starts(name, tree)
+        checker = CollisionChecker.from_tree(tree)
+        for seed in range(seeds):
+            for mode in modes:
+                with tempfile.TemporaryDirectory() as tmp:
+                    config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs,
+                                                   seed=seed, progress=progress)
+                    t0 = time.perf_counter()
+                    result = train(tree, None, tmp, config, data=data)
+                    row = {"task": name, "mode": mode, "seed": seed,
+                           "train_seconds": time.perf_counter() - t0,
+                           "epochs": len(result.history)}
+                    row.update(evaluate_run(name, tree, demos, result.weights, mode, starts,
+                                            checker))
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+    return rows
+
+
+def summarise(rows: list[dict]) -> dict:
+    """(task, mode, metric) -> (median, q25, q75, n)."""
+    out = {}
+    for r in rows:
+        for m in METRICS:
+            out.setdefault((r["task"], r["mode"], m), []).append(r[m])
+    return {k: (float(np.median(v)), float(np.percentile(v, 25)), float(np.percentile(v, 75)),
+                len(v)) for k, v in out.items()}
+
+
+def table(summary: dict) -> str:
+    lines = ["| task | mode | position error (m) | orientation error (rad) | success |",
+             "|---|---|---|---|---|"]
+    tasks = sorted({k[0] for k in summary})
+    for t in tasks:
+        for mode in MODES:
+            if (t, mode, "success") not in summary:
+                continue
+            cells = []
+            for m in METRICS:
+                med, lo, hi, _ = summary[(t, mode, m)]
+                cells.append(f"{med:.3f} [{lo:.3f}, {hi:.3f}]")
+            lines.append(f"| {t} | {mode} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def box_plots(rows: list[dict], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = sorted({r["task"] for r in rows})
+    fig, axes = plt.subplots(len(METRICS), len(tasks), figsize=(4 * len(tasks), 8),
+                             squeeze=False)
+    for j, t in enumerate(tasks):
+        for i, m in enumerate(METRICS):
+            data = [[r[m] for r in rows if r["task"] == t and r["mode"] == mode]
+                    for mode in MODES]
+            ax = axes[i][j]
+            ax.boxplot(data)
+            ax.set_xticks(range(1, len(MODES) + 1), [x.replace("_", "\n") for x in MODES],
+                          fontsize=7)
+            ax.set_title(f"{t}: {m.replace('_', ' ')}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_results(rows, seconds, epochs, seeds, out: Path = ROOT / "docs") -> Path:
+    summary = summarise(rows)
+    png = box_plots(rows, out / "results_tasks.png")
+    text = f"""# Results: the three Panda tasks
+
+Produced by `python benchmarks/bench_tasks.py --seeds {seeds} --epochs {epochs}` on
+{platform.machine()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d')}; {seconds / 60:.1f} min in all.
+Median [25th, 75th percentile] over {seeds} seeds. Position and orientation error: the hand
+frame against every demonstration, rolled out from its first configuration at its time
+stamps. Success: of {NOVEL} novel starts per task, the fraction that end (after {DURATION:.0f} s)
+with every goal within {TOLERANCE} (hand point, finger points, hand axes), without collision
+and inside the joint limits. The paper used a 7-DOF Sawyer; these tasks use a Panda. Each
+learned leaf is 6 layers x 100 features here (the paper: 10 x 200), to keep the benchmark
+within an hour on two cores.
+
+{table(summary)}
+![box plots]({png.name})
+
+Raw rows (one per task, mode and seed) are in `results_tasks.json`.
+"""
+    (out / "results.md").write_text(text)
+    (out / "results_tasks.json").write_text(json.dumps(rows, indent=1) + "\n")
+    return out / "results.md"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--epochs", type=int, default=60)
+    parser.add_argument("--tasks", default="inspection,placing1,placing2")
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    rows = run(args.tasks.split(","), args.seeds, args.epochs)
+    write_results(rows, time.perf_counter() - t0, args.epochs, args.seeds)
+    print(f"wrote docs/results.md in {(time.perf_counter() - t0) / 60:.1f} min")
+
+
+if __name__ == "__main__":
+    main()
