@@ -189,9 +189,15 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--epochs", type=int, default=60)
     parser.add_argument("--tasks", default="inspection,placing1,placing2")
+    parser.add_argument("--keep", action="store_true", help="keep the other tasks' rows of "
+                        "docs/results_tasks.json (rerun some tasks only)")
     args = parser.parse_args()
     t0 = time.perf_counter()
-    rows = run(args.tasks.split(","), args.seeds, args.epochs)
+    tasks = args.tasks.split(",")
+    rows = run(tasks, args.seeds, args.epochs)
+    if args.keep:
+        old = json.loads((ROOT / "docs" / "results_tasks.json").read_text())
+        rows = [r for r in old if r["task"] not in tasks] + rows
     write_results(rows, time.perf_counter() - t0, args.epochs, args.seeds)
     print(f"wrote docs/results.md in {(time.perf_counter() - t0) / 60:.1f} min")
 

@@ -1,6 +1,6 @@
 """Make the three Panda tasks: their specs and their synthetic demonstrations.
 
-    python tasks/make_demos.py [--check]
+    python tasks/make_demos.py [TASK ...]   (default: all three)
 
 For each task it writes ``tasks/<task>.yaml`` (the spec with its scene) and
 ``tasks/<task>_demos.npz`` (14 / 9 / 12 demonstrations, as in the paper). The
@@ -32,6 +32,7 @@ from treespec.tree import build_tree  # noqa: E402
 REST = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
 DOWN = np.array([np.pi, 0.0, 0.0])  # hand pointing down, fingers along y
 FORWARD = np.array([0.0, np.pi / 2, 0.0])  # hand pointing along +x
+SIDEWAYS = np.array([-np.pi / 2, np.pi / 2, 0.0])  # hand pointing along +y, fingers vertical
 TABLE = "  table: {type: box, size: [1.4, 1.6, 0.05], position: [0.4, 0.0, -0.025]}\n"
 
 TASKS = {
@@ -51,8 +52,8 @@ TASKS = {
         scene=TABLE + "  lower_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.2]}\n"
         "  upper_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.5]}\n"),
     "placing2": dict(
-        doc="From the table, turning the hand a quarter turn, onto a shelf.",
-        count=12, goal=[0.65, 0.1, 0.42], goal_rpy=FORWARD, axes=([1, 0, 0], [0, 0, -1]),
+        doc="From the table, turning the hand a quarter turn to point sideways, onto a shelf.",
+        count=12, goal=[0.65, 0.1, 0.42], goal_rpy=SIDEWAYS, axes=([0, 1, 0], [0, 0, -1]),
         start=[0.45, -0.3, 0.12], start_rpy=DOWN, spread=[0.04, 0.04, 0.02],
         via=[[0.5, -0.1, 0.35]], duration=4.5,
         scene=TABLE + "  board: {type: box, size: [0.25, 0.6, 0.02], position: [0.8, 0.1, 0.3]}\n"),
@@ -131,7 +132,10 @@ def make_task(name: str, task: dict, seed: int = 0):
 
 
 def main() -> None:
+    chosen = sys.argv[1:] or list(TASKS)
     for i, (name, task) in enumerate(TASKS.items()):
+        if name not in chosen:
+            continue
         demos, rejected = make_task(name, task, seed=i)
         lengths = [len(d.t) for d in demos]
         worst = max(d.tracking_error for d in demos)

@@ -1,5 +1,5 @@
 # yaml-language-server: $schema=../schemas/treespec.schema.json
-# From the table, turning the hand a quarter turn, onto a shelf.
+# From the table, turning the hand a quarter turn to point sideways, onto a shelf.
 # Demonstrations: placing2_demos.npz, made by make_demos.py (see docs/tasks.md).
 treespec: 1
 name: placing2
@@ -20,12 +20,12 @@ nodes:
 leaves:
   # the hand-designed default: pull the hand in a straight line to the goal pose (metric 10 I)
   reach: {node: hand, type: attractor, goal: $goal, metric: 10.0}
-  point_z: {node: hand_z, type: attractor, goal: [1, 0, 0], metric: 10.0}
+  point_z: {node: hand_z, type: attractor, goal: [0, 1, 0], metric: 10.0}
   point_x: {node: hand_x, type: attractor, goal: [0, 0, -1], metric: 10.0}
   limits: {node: root, type: joint_limits, margin: 0.05}
   learned_hand: {node: hand, type: learned, goal: $goal, layers: 6, features: 100}
-  learned_left: {node: left_tip, type: learned, goal: [0.6580, 0.1415, 0.4202], layers: 6, features: 100}
-  learned_right: {node: right_tip, type: learned, goal: [0.6579, 0.0615, 0.4202], layers: 6, features: 100}
+  learned_left: {node: left_tip, type: learned, goal: [0.6089, 0.1086, 0.4196], layers: 6, features: 100}
+  learned_right: {node: right_tip, type: learned, goal: [0.6889, 0.1086, 0.4196], layers: 6, features: 100}
 train: {demos: placing2_demos.npz, trim: 0.2, epochs: 150, lr: 2.0e-3, batch_size: 256,
         patience: 20, single_link: learned_hand}
 scene:

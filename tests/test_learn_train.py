@@ -309,3 +309,15 @@ def test_cli_train_and_compile(spiral, runner, tmp_path):
     with pytest.raises(TreespecError, match="needs a leaf of type 'learned'"):
         train(load(ROOT / "examples" / "planar_reach.yaml"), tmp / "demos.npz", tmp_path,
               quiet())
+
+
+def test_trim_start_drops_the_slow_beginning():
+    from treespec.learn.demos import trim_start
+
+    t = np.linspace(0, 1, 101)
+    q = np.stack([t**3, np.zeros_like(t)], 1)  # speed 3 t^2, from rest
+    qd = np.stack([3 * t**2, np.zeros_like(t)], 1)
+    demo = trim_start(Demo("d", t, q, qd), 0.25)  # 3 t^2 >= 0.75 from t = 0.5
+    assert demo.t[0] == 0.0 and np.isclose(demo.q[0, 0], 0.5**3)
+    assert len(demo.t) == 51 and np.allclose(demo.t[-1], 0.5)
+    assert trim_start(Demo("d", t, q, qd), 0.0).q.shape == q.shape
