@@ -165,7 +165,8 @@ def write_results(rows, seconds, epochs, seeds, out: Path = ROOT / "docs") -> Pa
     text = f"""# Results: the three Panda tasks
 
 Produced by `python benchmarks/bench_tasks.py --seeds {seeds} --epochs {epochs}` on
-{platform.machine()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d')}; {seconds / 60:.1f} min in all.
+{platform.machine()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d')};
+{seconds / 60:.1f} min in all.
 Median [25th, 75th percentile] over {seeds} seeds. Position and orientation error: the hand
 frame against every demonstration, rolled out from its first configuration at its time
 stamps. Success: of {NOVEL} novel starts per task, the fraction that end (after {DURATION:.0f} s)

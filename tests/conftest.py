@@ -8,9 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from hypothesis import settings
 
 from treespec.spec import load_spec_text
 from treespec.tree import build_tree
+
+# the same examples on every run: a failure in CI is one a developer can reproduce
+settings.register_profile("treespec", derandomize=True, print_blob=True)
+settings.load_profile("treespec")
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.yaml"))

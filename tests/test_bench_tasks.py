@@ -6,7 +6,6 @@ import json
 import sys
 
 import numpy as np
-
 from conftest import ROOT
 
 sys.path.insert(0, str(ROOT / "benchmarks"))

@@ -28,7 +28,10 @@ def random_trees(draw):
     for k in range(draw(st.integers(0, 5))):
         parent = draw(st.sampled_from(sorted(model)))
         n_in = model[parent][2]
-        kind = draw(st.sampled_from(["affine", "sphere_distance", "plane_distance", "joints"]))
+        kinds = ["affine", "plane_distance", "joints"]
+        if n_in >= 2:  # in 1-D |x - c| has a kink that trajectories cross: not a smooth map
+            kinds.append("sphere_distance")
+        kind = draw(st.sampled_from(kinds))
         if kind == "affine":
             m = draw(st.integers(1, 4))
             A, b = rng.normal(size=(m, n_in)), rng.normal(size=m)
