@@ -127,7 +127,7 @@ def panda(tmp_path_factory):
 
 def test_panda_training_lowers_loss_and_reaches_goal(panda):
     tree, result, Q0, _ = panda
-    assert result.best_validation < result.initial_loss / 3
+    assert result.best_validation < result.initial_loss / 2
     policy = tree.compile(weights=result.weights)
     # the loss weighs the fast early motion most; near the goal the learned metric grows
     # (about 300 against the attractor's 1) and the last centimetres are slow

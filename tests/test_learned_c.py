@@ -55,7 +55,9 @@ def test_c_leaves_equal_mx_leaves():
     assert policy.fast is not None
     Q = rng.normal(size=(30, 6))
     mx = np.asarray(policy.functions["c_policy"].map(30)(Q.T, P)).T
-    assert np.abs(policy.batch(Q) - mx).max() <= 1e-12 * max(1.0, np.abs(mx).max())
+    # through the resolve (a Cholesky of the summed metrics) the leaves' 1e-12 differences
+    # (the C kernel sums in another order) grow by the metric's conditioning: 1e-11 here
+    assert np.abs(policy.batch(Q) - mx).max() <= 1e-11 * max(1.0, np.abs(mx).max())
 
 
 def test_sincos_kernel_against_libm(tmp_path):

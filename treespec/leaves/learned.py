@@ -17,7 +17,11 @@ Scalar layer (n = 1; there is no y_a), strictly increasing hence a bijection:
     y <- exp(a) y + sum_j softplus(u_j) tanh(softplus(v_j) y + d_j).
 
 L is lower triangular from an MLP of w (``hidden`` ReLU layers, shared trunk,
-separate linear heads): diag = |head_d| + metric_eps, below = head_o.
+separate linear heads): diag = |head_d| + metric_eps, below = head_o. The
+diagonal head's bias starts at 1, so the latent metric starts near I (with
+small random biases it started near 0.05 I: velocities 20 times too fast, a
+first loss of 4e4 on LASA shapes, and a fit 10 times worse after the same
+training).
 
 The same weights drive the torch modules in :mod:`treespec.learn`; the tests
 check both agree to 1e-10. ``alpha`` and ``beta`` are drawn from ``seed`` and
@@ -83,6 +87,8 @@ def initial_weights(spec, n: int) -> dict[str, np.ndarray]:
             out[key] = np.zeros(shape)
         elif kind == "u":
             out[key] = np.full(shape, -4.0)
+        elif kind == "bd":  # the diagonal of L starts near 1: M_d near I, speeds near |w - w*|
+            out[key] = np.ones(shape)
         elif kind in ("v", "d"):
             out[key] = rng.normal(0.0, 1.0, size=shape)
         else:  # MLP layers: uniform(-1/sqrt(fan_in), 1/sqrt(fan_in)), as torch.nn.Linear
