@@ -175,6 +175,9 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
             for start in range(0, len(order), config.batch_size):
                 batch = data.subset(torch.as_tensor(order[start:start + config.batch_size]))
                 loss = objective(batch)
+                if not torch.isfinite(loss):
+                    raise TreespecError(f"training diverged at epoch {epoch} (loss {float(loss)})"
+                                        f"; try a smaller --lr than {config.lr}")
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
