@@ -31,15 +31,17 @@ class Policy:
 
     def __init__(self, name: str, joint_names: list[str], params: Params,
                  functions: dict[str, ca.Function], manifest: dict, native: bool = True,
-                 fast: tuple[dict[str, ca.Function], str] | None = None):
+                 tree=None):
         self.name, self.joint_names, self.params = name, list(joint_names), params
         self.functions = functions
         self.manifest = manifest
         self.dof = len(self.joint_names)
-        # deployable functions whose learned leaves call hand-written C, and that C
-        self.fast = fast
+        self._tree = tree  # kept for the learned leaves' C (``fast``), built when first needed
+        self._fast: tuple[dict[str, ca.Function], str] | None = None
+        self._fast_built = False
         self._native = None
         if native:
+            fast = self.fast
             f, extra = (fast[0]["c_policy"], fast[1]) if fast else (functions["c_policy"], "")
             self._native = _load_native(f, self.dof, params.size, extra)
         self._native_has_defaults = False  # whether its parameter buffer holds the defaults
@@ -48,16 +50,30 @@ class Policy:
     # ------------------------------------------------------------ building
     @classmethod
     def from_tree(cls, tree, native: bool = True) -> Policy:
-        from .blocks import deploy_functions
         from .compile import compile_functions
-        from .learned_c import fast_leaves
 
         compiled = compile_functions(tree)
-        leaf_functions, source = fast_leaves(tree)
-        fast = (deploy_functions(tree, leaf_functions=leaf_functions), source) \
-            if leaf_functions else None
         return cls(tree.name, tree.robot.joint_names, tree.params, compiled.all(),
-                   build_manifest(tree), native, fast)
+                   build_manifest(tree), native, tree)
+
+    @property
+    def fast(self) -> tuple[dict[str, ca.Function], str] | None:
+        """Deployable functions whose learned leaves call hand-written C, and that C.
+
+        None when the policy has no such leaves, no C compiler is found, or it was
+        loaded from disk (no tree): then the MX code of ``functions`` serves.
+        """
+        if not self._fast_built:
+            self._fast_built = True
+            if self._tree is not None:
+                from .blocks import deploy_functions
+                from .learned_c import fast_leaves
+
+                leaf_functions, source = fast_leaves(self._tree)
+                if leaf_functions:
+                    self._fast = (deploy_functions(self._tree, leaf_functions=leaf_functions),
+                                  source)
+        return self._fast
 
     @property
     def backend(self) -> str:
