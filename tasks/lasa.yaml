@@ -2,10 +2,21 @@
 # One LASA handwriting shape: a 2-D point system whose whole motion is one learned leaf
 # (the paper's defaults: 10 coupling layers x 200 features), the goal at the origin where
 # every preprocessed demonstration ends. benchmarks/bench_lasa.py trains one per shape.
+# Training: small batches (the number of Adam steps matters more than their size here),
+# the learning rate decaying from 5e-3 to 1e-5 over the 300 epochs, and torch.compile
+# (about 3x faster epochs on CPU; see docs/results-lasa.md).
 treespec: 1
 name: lasa
 robot: {dof: 2}
 root: {regularization: 0.0}
 leaves:
   flow: {node: root, type: learned, goal: [0.0, 0.0]}
-train: {epochs: 300, lr: 5.0e-3, batch_size: 256, validation: 0.1, patience: 50}
+train:
+  epochs: 300
+  lr: 5.0e-3
+  lr_schedule: cosine
+  lr_final: 1.0e-5
+  batch_size: 128
+  validation: 0.1
+  patience: 100
+  compile: true

@@ -73,14 +73,48 @@ def test_reduced_lasa_run(tmp_path):
 
     tree = load(ROOT / "tasks" / "lasa.yaml")
     results = []
-    for name in ("Angle", "Line"):
-        results += bench_lasa.evaluate_shape(tree, name, epochs=3)
+    for name in ("Angle", "Line"):  # eager here: torch.compile costs a minute the first time
+        results += bench_lasa.evaluate_shape(tree, name, epochs=3, compile=False)
     assert [(r["shape"], r["mode"]) for r in results] == [
         ("Angle", "end_to_end"), ("Angle", "joint_space"),
         ("Line", "end_to_end"), ("Line", "joint_space")]
     for r in results:
-        assert 0 <= r["not_reaching"] <= 7 and r["dtw"] >= 0 and r["train_seconds"] > 0
+        assert 0 <= r["not_reaching_2x"] <= r["not_reaching"] <= 7
+        assert r["dtw"] >= 0 and r["train_seconds"] > 0 and r["diverged"] == 0
+    md = tmp_path / "results-lasa.md"
+    md.write_text("# LASA\n\nanalysis kept\n")
     path = bench_lasa.write(results, 1.0, 3, tmp_path)
     text = path.read_text()
+    assert text.startswith("# LASA\n\nanalysis kept\n")
     assert text.count("| Angle |") == 2 and "**all 2" in text
     assert (tmp_path / "results_lasa.png").read_bytes()[:4] == b"\x89PNG"
+    # the leave-one-out variant, merged into the rows above; the text around the table stays
+    loo = bench_lasa.evaluate_shape(tree, "Line", epochs=1, loo=True, compile=False,
+                                    every_demo=False)
+    assert [(r["mode"], r["variant"]) for r in loo] == [
+        ("end_to_end", "leave_one_out"), ("joint_space", "leave_one_out")]
+    bench_lasa.write(loo, 1.0, 1, tmp_path, merge=True)
+    text = path.read_text()
+    assert text.startswith("# LASA\n\nanalysis kept\n") and text.count(bench_lasa.BEGIN) == 1
+    assert text.count("| Line |") == 4 and text.count("| Angle |") == 2
+
+
+def test_score_counts_a_diverging_rollout_as_not_reaching():
+    import bench_lasa
+
+    from treespec.lasa import load_shape
+
+    class Exploding:  # qd = 500 q: RK4 at the demonstrations' step overflows
+        def batch(self, q):
+            return 500.0 * q
+
+    class Converging:  # qd = -20 q: at the goal long before the demonstration's end
+        def batch(self, q):
+            return -20.0 * q
+
+    shape = load_shape("Line")
+    bad = bench_lasa.summarize(bench_lasa.score(Exploding(), shape, [0, 1]), {})
+    assert bad["not_reaching"] == bad["not_reaching_2x"] == bad["diverged"] == 2
+    good = bench_lasa.summarize(bench_lasa.score(Converging(), shape, [0, 1]), {})
+    assert good["not_reaching"] == good["diverged"] == 0
+    assert 0 < good["reach_time_max"] < 0.2

@@ -33,7 +33,11 @@ class TrainConfig:
     epochs: int = 200
     batch_size: int = 256
     lr: float = 1e-4
+    lr_schedule: str = "constant"
+    lr_final: float = 0.0
+    clip: float = 0.0
     weight_decay: float = 1e-8
+    compile: bool = False
     validation: float = 0.1
     patience: int = 50
     seed: int = 0
@@ -48,7 +52,9 @@ class TrainConfig:
     def from_spec(cls, spec, **overrides) -> TrainConfig:
         t = spec.train
         base = cls(mode=t.mode, epochs=t.epochs, batch_size=t.batch_size, lr=t.lr,
-                   weight_decay=t.weight_decay, validation=t.validation, patience=t.patience,
+                   lr_schedule=t.lr_schedule, lr_final=t.lr_final, clip=t.clip,
+                   weight_decay=t.weight_decay, compile=t.compile, validation=t.validation,
+                   patience=t.patience,
                    seed=t.seed, lam=dict(t.weights), single_link=t.single_link,
                    hidden=list(t.hidden))
         for k, v in overrides.items():
@@ -113,6 +119,33 @@ def _objective(config, tree, modules, mlp):
     return lambda data: independent_loss(modules, data, eps, lam)
 
 
+def _compiled(objective):
+    try:
+        return torch.compile(objective, dynamic=False)
+    except Exception as exc:  # torch.compile is unavailable on this platform or Python
+        raise TreespecError(f"train.compile: torch.compile is unavailable here ({exc}); "
+                            "set compile: false") from None
+
+
+def _epoch_order(rng, train_idx: np.ndarray, config: TrainConfig) -> np.ndarray:
+    """A fresh permutation of the training states; with ``compile`` every batch has the
+    same size (the last one is topped up from the epoch's start), so one graph serves all."""
+    order = rng.permutation(train_idx)
+    short = -len(order) % config.batch_size
+    if config.compile and short and len(order) >= config.batch_size:
+        order = np.concatenate([order, order[:short]])
+    return order
+
+
+def _schedule(opt, config: TrainConfig):
+    if config.lr_schedule == "constant":
+        return None
+    if config.lr_schedule == "cosine":
+        return torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=config.epochs,
+                                                          eta_min=config.lr_final)
+    raise TreespecError(f"unknown lr_schedule '{config.lr_schedule}'; known: constant, cosine")
+
+
 def _weights_file(tree, config, modules, mlp) -> Weights:
     if config.mode == "joint_space":
         return Weights(mlp_weights(mlp), tree.source.sha256, "joint_space", {}, [],
@@ -160,7 +193,9 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     params = [p for m in (*modules.values(), *([mlp] if mlp else [])) for p in m.parameters()
               if p.requires_grad]
     opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
+    schedule = _schedule(opt, config)
     objective = _objective(config, tree, modules, mlp)
+    step_objective = _compiled(objective) if config.compile else objective
     train_idx, val_idx = _split(len(data), config.validation, rng)
     val_data = data.subset(torch.as_tensor(val_idx if len(val_idx) else train_idx))
     with torch.no_grad():
@@ -170,18 +205,22 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     with _progress(config.progress, config.epochs) as bar:
         task = bar.add_task(config.mode, total=config.epochs, loss=float("nan"), val=float("nan"))
         for epoch in range(1, config.epochs + 1):
-            order = rng.permutation(train_idx)
+            order = _epoch_order(rng, train_idx, config)
             total = 0.0
             for start in range(0, len(order), config.batch_size):
                 batch = data.subset(torch.as_tensor(order[start:start + config.batch_size]))
-                loss = objective(batch)
+                loss = step_objective(batch)
                 if not torch.isfinite(loss):
                     raise TreespecError(f"training diverged at epoch {epoch} (loss {float(loss)})"
                                         f"; try a smaller --lr than {config.lr}")
                 opt.zero_grad()
                 loss.backward()
+                if config.clip > 0:
+                    torch.nn.utils.clip_grad_norm_(params, config.clip)
                 opt.step()
                 total += float(loss.detach()) * len(batch)
+            if schedule is not None:
+                schedule.step()
             with torch.no_grad():
                 val = float(objective(val_data))
             history.append((epoch, total / len(order), val))

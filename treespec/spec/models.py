@@ -216,7 +216,16 @@ class TrainSpec(Model):
     epochs: Annotated[int, Field(ge=1)] = 200
     batch_size: Annotated[int, Field(ge=1)] = 256
     lr: Positive = 1.0e-4
+    lr_schedule: Literal["constant", "cosine"] = Field(
+        "constant", description="cosine: the learning rate decays from lr to lr_final over "
+        "the epochs (half a cosine)")
+    lr_final: NonNegative = Field(0.0, description="the last epoch's learning rate (cosine)")
+    clip: NonNegative = Field(0.0, description="clip the gradient's norm to this per step; "
+                              "0: no clipping")
     weight_decay: NonNegative = 1.0e-8
+    compile: bool = Field(False, description="torch.compile the training step's loss: about 3x "
+                          "faster epochs on CPU for a one-time compile (a minute the first "
+                          "time, seconds from torch's cache); needs a C++ compiler")
     validation: Annotated[float, Field(ge=0, lt=1)] = 0.1
     patience: Annotated[int, Field(ge=1)] = 50
     seed: Annotated[int, Field(ge=0)] = 0
