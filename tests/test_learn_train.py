@@ -98,6 +98,72 @@ def test_2d_training_lowers_loss_and_converges(spiral):
     assert max(mid) < 0.05
 
 
+def test_cosine_schedule_decays_to_lr_final(tmp_path):
+    tree = tree_from_text(SPIRAL)
+    path, _ = spiral_demos(tmp_path / "demos.npz")
+    lr, final, epochs = 1e-2, 1e-4, 6
+    result = train(tree, path, tmp_path / "out", quiet(epochs=epochs, lr=lr, lr_schedule="cosine",
+                                                       lr_final=final, batch_size=128))
+    expected = [final + (lr - final) * (1 + np.cos(np.pi * e / epochs)) / 2 for e in range(epochs)]
+    assert result.lrs == pytest.approx(expected, rel=1e-12)
+    rows = (tmp_path / "out" / "loss.csv").read_text().splitlines()
+    assert rows[0] == "epoch,train,validation,lr" and float(rows[-1].split(",")[3]) == \
+        pytest.approx(expected[-1], rel=1e-12)
+    constant = train(tree, path, tmp_path / "c", quiet(epochs=3, lr=lr, batch_size=128))
+    assert constant.lrs == [lr] * 3
+
+
+def test_gradient_clipping_limits_the_steps(tmp_path):
+    tree = tree_from_text(SPIRAL)
+    path, _ = spiral_demos(tmp_path / "demos.npz")
+    free = train(tree, path, tmp_path / "free", quiet(epochs=3, lr=5e-3, batch_size=64,
+                                                      weight_decay=0.0))
+    # gradients clipped to 1e-12 are far below Adam's eps (1e-8): the weights hardly move
+    # (no weight decay here: Adam adds it to the gradient after the clipping)
+    held = train(tree, path, tmp_path / "held", quiet(epochs=3, lr=5e-3, batch_size=64,
+                                                      clip=1e-12, weight_decay=0.0))
+    assert free.best_validation < 0.5 * free.initial_loss
+    assert held.best_validation > 0.99 * held.initial_loss
+
+
+def test_epoch_order_tops_up_the_last_batch_when_compiled():
+    from treespec.learn.train import _epoch_order
+
+    idx = np.arange(10, 110)
+    eager = _epoch_order(np.random.default_rng(0), idx, quiet(batch_size=32))
+    assert sorted(eager) == list(idx)
+    full = _epoch_order(np.random.default_rng(0), idx, quiet(batch_size=32, compile=True))
+    assert len(full) == 128 and set(full) == set(idx)
+    assert list(full[:100]) == list(eager) and list(full[100:]) == list(eager[:28])
+
+
+def test_compiled_training_equals_eager(tmp_path):
+    small = SPIRAL.replace("layers: 4, features: 40", "layers: 2, features: 8")
+    trees = [tree_from_text(small), tree_from_text(small.replace("hidden:", "seed: 3, hidden:"))]
+    path, _ = spiral_demos(tmp_path / "demos.npz")
+
+    def run(tree, c, name):  # 600 states, 540 for training: batches of 54 need no top-up
+        return train(tree, path, tmp_path / name, quiet(epochs=2, lr=5e-3, batch_size=54,
+                                                        compile=c))
+
+    # the second compiled run reuses the first one's graph with its own modules' weights
+    compiled = [np.array(run(tree, True, f"c{i}").history) for i, tree in enumerate(trees)]
+    eager = [np.array(run(tree, False, f"e{i}").history) for i, tree in enumerate(trees)]
+    for c, e in zip(compiled, eager, strict=True):
+        assert np.allclose(c, e, rtol=1e-8, atol=0)
+    assert not np.allclose(eager[0], eager[1], rtol=1e-3, atol=0)  # other initial weights
+
+
+def test_training_leaves_the_trees_initial_weights_alone(tmp_path):
+    tree = tree_from_text(SPIRAL)
+    path, _ = spiral_demos(tmp_path / "demos.npz")
+    before = {k: v.copy() for k, v in tree.leaves["flow"].weights.items()}
+    first = train(tree, path, tmp_path / "a", quiet(epochs=2, lr=5e-3, batch_size=64))
+    assert all(np.array_equal(tree.leaves["flow"].weights[k], v) for k, v in before.items())
+    again = train(tree, path, tmp_path / "b", quiet(epochs=2, lr=5e-3, batch_size=64))
+    assert again.history == first.history and again.initial_loss == first.initial_loss
+
+
 def test_trained_potential_never_increases(spiral):
     tree, demos, result, _ = spiral
     policy = tree.compile(weights=result.weights)

@@ -113,13 +113,16 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None) -> Non
 @click.option("--epochs", type=int, default=None)
 @click.option("--batch-size", type=int, default=None)
 @click.option("--lr", type=float, default=None)
+@click.option("--lr-schedule", type=click.Choice(["constant", "cosine"]), default=None)
 @click.option("--weight-decay", type=float, default=None)
 @click.option("--seed", type=int, default=None)
 @click.option("--single-link", default=None, help="the learned leaf of single_link mode")
+@click.option("--compile/--no-compile", "compile_", default=None,
+              help="torch.compile the loss (default: the spec's train.compile)")
 @click.option("--device", default="cpu", show_default=True, help="cpu, or cuda when available")
 @reports_errors
 def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, batch_size, lr,
-          weight_decay, seed, single_link, device) -> None:
+          lr_schedule, weight_decay, seed, single_link, compile_, device) -> None:
     """Train SPEC's learned leaves on demonstrations; write OUT/weights.safetensors."""
     from .tree import load
 
@@ -128,8 +131,9 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
     from .learn.train import train as run_train
 
     config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs,
-                                   batch_size=batch_size, lr=lr, weight_decay=weight_decay,
-                                   seed=seed, single_link=single_link, device=device)
+                                   batch_size=batch_size, lr=lr, lr_schedule=lr_schedule,
+                                   weight_decay=weight_decay, seed=seed,
+                                   single_link=single_link, compile=compile_, device=device)
     path = demos or (tree.source.base_dir / tree.source.spec.train.demos
                      if tree.source.spec.train.demos else None)
     if path is None:

@@ -27,7 +27,8 @@ class CouplingChain(nn.Module):
         self.params = nn.ParameterDict()
         for key in layout(spec, n):
             if key.startswith("chain."):
-                value = torch.as_tensor(weights[key], dtype=DTYPE)
+                # torch.tensor copies: training must not move the tree's own arrays
+                value = torch.tensor(weights[key], dtype=DTYPE)
                 name = key[len("chain."):].replace(".", "_")
                 self.params[name] = nn.Parameter(value, requires_grad=key.rsplit(".", 1)[1]
                                                  not in FIXED)
@@ -119,7 +120,7 @@ class CholeskyMetric(nn.Module):
         super().__init__()
         self.n, self.eps, self.depth = n, spec.metric_eps, len(spec.hidden)
         self.params = nn.ParameterDict({
-            k[len("metric."):]: nn.Parameter(torch.as_tensor(weights[k], dtype=DTYPE))
+            k[len("metric."):]: nn.Parameter(torch.tensor(weights[k], dtype=DTYPE))
             for k in layout(spec, n) if k.startswith("metric.")})
         self.rows, self.cols = np.tril_indices(n, -1)
 

@@ -72,6 +72,7 @@ class TrainResult:
     seconds: float
     states: int
     initial_loss: float  # validation loss of the initial weights
+    lrs: list[float] = field(default_factory=list)  # the learning rate of each epoch
 
     @property
     def first_loss(self) -> float:
@@ -200,11 +201,12 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     val_data = data.subset(torch.as_tensor(val_idx if len(val_idx) else train_idx))
     with torch.no_grad():
         initial = float(objective(val_data))
-    history, best, best_epoch = [], np.inf, 0
+    history, best, best_epoch, lrs = [], np.inf, 0, []
     best_state = _weights_file(tree, config, modules, mlp)
     with _progress(config.progress, config.epochs) as bar:
         task = bar.add_task(config.mode, total=config.epochs, loss=float("nan"), val=float("nan"))
         for epoch in range(1, config.epochs + 1):
+            lrs.append(float(opt.param_groups[0]["lr"]))
             order = _epoch_order(rng, train_idx, config)
             total = 0.0
             for start in range(0, len(order), config.batch_size):
@@ -233,16 +235,16 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
             if epoch - best_epoch >= config.patience:
                 break
     weights_path = save_weights(out / "weights.safetensors", best_state)
-    _write_curve(out, history)
+    _write_curve(out, history, lrs)
     return TrainResult(config.mode, weights_path, history, best_epoch,
-                       time.perf_counter() - t_start, len(data), initial)
+                       time.perf_counter() - t_start, len(data), initial, lrs)
 
 
-def _write_curve(out: Path, history) -> None:
+def _write_curve(out: Path, history, lrs) -> None:
     with (out / "loss.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["epoch", "train", "validation"])
-        w.writerows(history)
+        w.writerow(["epoch", "train", "validation", "lr"])
+        w.writerows((*h, lr) for h, lr in zip(history, lrs, strict=True))
     try:
         import matplotlib
 
