@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _report import write_block
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tasks"))
@@ -93,6 +94,7 @@ def run(tasks, seeds, epochs, modes=MODES, progress=False) -> list[dict]:
         starts = novel_starts(name, tree)
         checker = CollisionChecker.from_tree(tree)
         for seed in range(seeds):
+            reseed(tree, seed)
             for mode in modes:
                 with tempfile.TemporaryDirectory() as tmp:
                     config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs,
@@ -107,6 +109,17 @@ def run(tasks, seeds, epochs, modes=MODES, progress=False) -> list[dict]:
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     return rows
+
+
+def reseed(tree, seed: int) -> None:
+    """Seed ``seed`` draws the learned leaves' initial weights (and, in train, the split
+    and the batches), so the seeds are independent trainings."""
+    from treespec.leaves.learned import initial_weights
+
+    for leaf in tree.leaves.values():
+        if leaf.learnable:
+            leaf.weights = initial_weights(leaf.spec.model_copy(update={"seed": seed}),
+                                           leaf.dim)
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -162,12 +175,11 @@ def box_plots(rows: list[dict], path: Path) -> Path:
 def write_results(rows, seconds, epochs, seeds, out: Path = ROOT / "docs") -> Path:
     summary = summarise(rows)
     png = box_plots(rows, out / "results_tasks.png")
-    text = f"""# Results: the three Panda tasks
-
-Produced by `python benchmarks/bench_tasks.py --seeds {seeds} --epochs {epochs}` on
+    text = f"""Produced by `python benchmarks/bench_tasks.py --seeds {seeds} --epochs {epochs}` on
 {platform.machine()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d')};
 {seconds / 60:.1f} min in all.
-Median [25th, 75th percentile] over {seeds} seeds. Position and orientation error: the hand
+Median [25th, 75th percentile] over {seeds} seeds (seed s draws the learned leaves'
+initial weights and the training split and batches). Position and orientation error: the hand
 frame against every demonstration, rolled out from its first configuration at its time
 stamps. Success: of {NOVEL} novel starts per task, the fraction that end (after {DURATION:.0f} s)
 with every goal within {TOLERANCE} (hand point, finger points, hand axes), without collision
@@ -180,7 +192,7 @@ within an hour on two cores.
 
 Raw rows (one per task, mode and seed) are in `results_tasks.json`.
 """
-    (out / "results.md").write_text(text)
+    write_block(out / "results.md", "bench_tasks", text, "Results: the three Panda tasks")
     (out / "results_tasks.json").write_text(json.dumps(rows, indent=1) + "\n")
     return out / "results.md"
 

@@ -387,3 +387,19 @@ def test_trim_start_drops_the_slow_beginning():
     assert demo.t[0] == 0.0 and np.isclose(demo.q[0, 0], 0.5**3)
     assert len(demo.t) == 51 and np.allclose(demo.t[-1], 0.5)
     assert trim_start(Demo("d", t, q, qd), 0.0).q.shape == q.shape
+
+
+def test_resolve_jitters_only_the_singular_states():
+    from treespec.learn.data import TrainingData
+
+    d = 2
+    M_fixed = torch.stack([torch.eye(d, dtype=torch.float64),
+                           torch.tensor([[2.0, 0.0], [0.0, 0.0]], dtype=torch.float64)])
+    p_fixed = torch.tensor([[1.0, -3.0], [4.0, 0.0]], dtype=torch.float64)
+    data = TrainingData(torch.zeros(2, d, dtype=torch.float64), torch.zeros(2, d,
+                        dtype=torch.float64), M_fixed, p_fixed, {}, {}, {}, np.zeros(2, int))
+    qd = policy_velocity({}, data, 0.0)
+    assert qd[0].tolist() == [1.0, -3.0]  # regular: solved as it is
+    # singular (no metric on the second axis, no force there): finite, the first axis exact
+    assert torch.isfinite(qd[1]).all() and float(qd[1, 0]) == pytest.approx(2.0, rel=1e-9)
+    assert abs(float(qd[1, 1])) < 1e-12

@@ -28,11 +28,12 @@ def policy_velocity(modules: dict[str, nn.Module], data: TrainingData, eps: floa
         Jt = Jk.transpose(-1, -2)
         M = M + Jt @ Mk @ Jk
         p = p + (Jt @ pk[:, :, None])[:, :, 0]
-    L, info = torch.linalg.cholesky_ex(M)
-    if bool((info > 0).any()):  # numerically singular states (eps_r = 0): a tiny jitter
-        scale = torch.diagonal(M, dim1=-2, dim2=-1).abs().mean(-1)[:, None, None]
-        M = M + 1e-10 * scale * torch.eye(d, dtype=M.dtype, device=M.device)
-        L = torch.linalg.cholesky(M)
+    # numerically singular states (eps_r = 0) get a tiny jitter, the others none; no branch
+    # on the data, so torch.compile captures one graph
+    _, info = torch.linalg.cholesky_ex(M)
+    scale = torch.diagonal(M, dim1=-2, dim2=-1).abs().mean(-1) * (info > 0)
+    M = M + 1e-10 * scale[:, None, None] * torch.eye(d, dtype=M.dtype, device=M.device)
+    L, _ = torch.linalg.cholesky_ex(M)  # still singular: NaN, and train() reports it
     return torch.cholesky_solve(p[:, :, None], L)[:, :, 0]
 
 
