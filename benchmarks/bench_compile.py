@@ -39,7 +39,7 @@ def workloads(tmp: Path):
     import treespec
     from treespec.lasa import load_shape
     from treespec.learn.data import build_training_data
-    from treespec.learn.demos import load_demos
+    from treespec.learn.demos import load_spec_demos
     from treespec.spec import load_spec_text
     from treespec.tree import build_tree
 
@@ -49,7 +49,7 @@ def workloads(tmp: Path):
     panda = build_tree(load_spec_text(bench_train.SPEC, "panda_learn3.yaml"))
     path = bench_train.demos(tmp / "demos.npz")
     yield "Panda (7 joints, 3 leaves)", panda, \
-        build_training_data(panda, load_demos(path, panda.robot.joint_names)), 256
+        build_training_data(panda, load_spec_demos(panda, path)), 256
 
 
 def step_function(tree, data, batch: int, compiled: bool):
