@@ -154,6 +154,31 @@ def test_compiled_training_equals_eager(tmp_path):
     assert not np.allclose(eager[0], eager[1], rtol=1e-3, atol=0)  # other initial weights
 
 
+def test_compiled_training_of_a_3d_leaf_equals_eager(tmp_path):
+    # uneven coupling splits (1 + 2, then 2 + 1): with the earlier slice-writing Jacobian
+    # assembly, torch 2.13's compiled backward aborted the process (double free) on the
+    # Panda tree's 3-D leaves in benchmarks/bench_compile.py
+    tree = tree_from_text("""
+treespec: 1
+name: point3
+robot: {dof: 3}
+root: {regularization: 0.0}
+leaves:
+  flow: {node: root, type: learned, goal: [0.0, 0.0, 0.0], layers: 2, features: 8,
+         hidden: [16]}
+""")
+    t = np.linspace(0, 2, 100)
+    starts = np.array([[0.5, 0.1, -0.2], [-0.3, 0.4, 0.2], [0.1, -0.5, 0.3]])
+    path = save_demos_npz(tmp_path / "d.npz", ["q0", "q1", "q2"],
+                          [(t, np.exp(-2 * t)[:, None] * q0) for q0 in starts])
+    # 300 states, 270 for training: batches of 54 need no top-up
+    runs = [np.array(train(tree, path, tmp_path / str(c), quiet(epochs=2, lr=5e-3,
+                                                                batch_size=54,
+                                                                compile=c)).history)
+            for c in (False, True)]
+    assert np.allclose(runs[1], runs[0], rtol=1e-8, atol=0)
+
+
 def test_training_leaves_the_trees_initial_weights_alone(tmp_path):
     tree = tree_from_text(SPIRAL)
     path, _ = spiral_demos(tmp_path / "demos.npz")

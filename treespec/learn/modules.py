@@ -42,9 +42,11 @@ class CouplingChain(nn.Module):
         y = z
         J = torch.eye(n, dtype=z.dtype, device=z.device).expand(B, n, n) if jacobian else None
         for m in range(self.layers):
-            y, Jl = self._scalar(m, y) if n == 1 else self._coupling(m, y, jacobian)
-            if jacobian:
-                J = Jl @ J
+            if n == 1:
+                y, d = self._scalar(m, y)
+                J = d[:, :, None] * J if jacobian else None
+            else:
+                y, J = self._coupling(m, y, J)
         return y, J
 
     def _scalar(self, m: int, y):
@@ -54,11 +56,16 @@ class CouplingChain(nn.Module):
         ea = torch.exp(self._w(m, "a"))
         out = ea * y + (th * su).sum(-1, keepdim=True)
         d = ea + ((1 - th**2) * (su * sv)).sum(-1, keepdim=True)
-        return out, d[:, :, None]
+        return out, d
 
-    def _coupling(self, m: int, y, jacobian: bool):
+    def _coupling(self, m: int, y, J):
+        """One layer and the product of its Jacobian with the chain's so far: rows a stay,
+        rows b become C J_a + diag(e^s) J_b with C = d yb_new / d ya. Built by
+        concatenation, without writes into slices (torch.compile handles that better)."""
         a, b = split(self.n, m)
-        ya, yb = y[:, a], y[:, b]
+        first_a = a[0] == 0
+        sa, sb = slice(a[0], a[-1] + 1), slice(b[0], b[-1] + 1)
+        ya, yb = y[:, sa], y[:, sb]
         alpha, beta = self._w(m, "alpha"), self._w(m, "beta")
         ts, tt = self._w(m, "theta_s"), self._w(m, "theta_t")
         scale = math.sqrt(2.0 / self.D)
@@ -67,21 +74,18 @@ class CouplingChain(nn.Module):
         s, t = feat @ ts, feat @ tt
         es = torch.exp(s)
         yb_new = yb * es + t
-        out = torch.empty_like(y)
-        out[:, a], out[:, b] = ya, yb_new
-        if not jacobian:
+        out = torch.cat([ya, yb_new] if first_a else [yb_new, ya], dim=1)
+        if J is None:
             return out, None
         dfeat = -scale * torch.sin(arg)  # (B, D)
         # d s / d ya = theta_s^T diag(dfeat) alpha^T  -> (B, nb, na)
         dfa = dfeat[:, :, None] * alpha.T[None]  # (B, D, na)
         ds = torch.einsum("dk,bdj->bkj", ts, dfa)
         dt = torch.einsum("dk,bdj->bkj", tt, dfa)
-        Jl = torch.zeros(y.shape[0], self.n, self.n, dtype=y.dtype, device=y.device)
-        Jl[:, a, a] = 1.0
-        Jl[:, b[0]:b[-1] + 1, a[0]:a[-1] + 1] = (yb * es)[:, :, None] * ds + dt
-        idx = torch.tensor(b, device=y.device)
-        Jl[:, idx, idx] = es
-        return out, Jl
+        C = (yb * es)[:, :, None] * ds + dt  # (B, nb, na)
+        Ja, Jb = J[:, sa], J[:, sb]
+        Jb_new = C @ Ja + es[:, :, None] * Jb
+        return out, torch.cat([Ja, Jb_new] if first_a else [Jb_new, Ja], dim=1)
 
     def inverse(self, w: torch.Tensor, iterations: int = 100) -> torch.Tensor:
         """z = phi^-1(w): exact for coupling layers, bisection for scalar layers."""
