@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test test-slow lint schema bench clean
+.PHONY: install demo test test-slow lint schema bench bench-results clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -34,6 +34,13 @@ schema: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_policy.py
 	$(BIN)/python benchmarks/bench_export.py
+	$(BIN)/python benchmarks/bench_train.py
+	$(BIN)/python benchmarks/bench_compile.py
+
+# the long ones: the three Panda tasks (about 15 min) and LASA (about 20 min)
+bench-results: $(STAMP)
+	$(BIN)/python benchmarks/bench_tasks.py --seeds 5 --epochs 60
+	$(BIN)/python benchmarks/bench_lasa.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache
