@@ -29,6 +29,8 @@ from _report import markers, write_block
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_TOLERANCE = 0.01
+METRICS = ("dtw", "frechet", "swept_area", "final_distance")  # treespec.lasa.curve_metrics
+REPORT = "bench_lasa"  # the marked block of docs/results-lasa.md this script rewrites
 
 
 def _demos(shape, keep=None):
@@ -68,7 +70,7 @@ def score(policy, shape, which):
         with np.errstate(all="ignore"):
             traj = rollout(policy, shape.x[i][0], 2 * shape.t[i][-1], dt)
         row = curve_metrics(shape.x[i], traj[:n]) if np.isfinite(traj[:n]).all() else \
-            {k: float("nan") for k in ("dtw", "frechet", "swept_area", "final_distance")}
+            {k: float("nan") for k in METRICS}
         dist = np.linalg.norm(traj, axis=1)
         inside = np.nonzero(dist <= GOAL_TOLERANCE)[0]
         row["reached"] = bool(dist[n - 1] <= GOAL_TOLERANCE)  # False for NaN
@@ -77,9 +79,6 @@ def score(policy, shape, which):
         row["reach_time"] = float(inside[0] / (n - 1)) if len(inside) else float("nan")
         rows.append(row)
     return rows
-
-
-METRICS = ("dtw", "frechet", "swept_area", "final_distance")
 
 
 def summarize(rows, entry: dict) -> dict:
@@ -191,7 +190,7 @@ def table(results) -> str:
     return "\n".join(lines) + "\n"
 
 
-BEGIN, END = markers("bench_lasa")
+BEGIN, END = markers(REPORT)
 
 
 def _merge(old: list[dict], new: list[dict]) -> list[dict]:
@@ -231,7 +230,7 @@ arrival within {GOAL_TOLERANCE}, as a fraction of the demonstration's duration.
 {table(clean)}
 ![LASA grid]({png.name})
 """
-    return write_block(out / "results-lasa.md", "bench_lasa", block,
+    return write_block(out / "results-lasa.md", REPORT, block,
                        "Results: the LASA handwriting benchmark")
 
 
