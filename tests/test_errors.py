@@ -100,6 +100,9 @@ CASES = {  # name: (spec text, where the error must point, dotted path, message)
                          "map: {type: expression, expr: [\"x[2]\"]}}\nleaves:\n"
                          "  r: {node: e, type: regularizer}\n", "\"x[2]", "nodes.e.map.expr[0]",
                          "index 2 out of range"),
+    "unknown_potential": ("treespec: 1\nname: x\nrobot: {dof: 2}\nleaves:\n"
+                          "  f: {node: root, type: learned, goal: [0, 0], potential: sofy}\n",
+                          "sofy", "leaves.f.potential", "'quadratic' or 'soft'"),
     "unknown_robot": ("treespec: 1\nname: x\nrobot: {urdf: pandaa}\nleaves:\n"
                       "  r: {node: root, type: regularizer}\n", "pandaa", "robot.urdf",
                       "did you mean 'panda'?"),

@@ -8,13 +8,16 @@ import pytest
 import torch
 
 from treespec.learn.modules import DTYPE, CholeskyMetric, CouplingChain, LearnedLeafModule
-from treespec.leaves.learned import chain, initial_weights, metric_factor
+from treespec.leaves.learned import chain, initial_weights, metric_factor, potential
 from treespec.spec.models import LearnedLeaf
 
 
-def random_spec(n, layers=4, features=30, seed=0):
+def random_spec(n, layers=4, features=30, seed=0, **extra):
     return LearnedLeaf(type="learned", node="x", goal=[0.0] * n, layers=layers,
-                       features=features, hidden=[16, 8], seed=seed)
+                       features=features, hidden=[16, 8], seed=seed, **extra)
+
+
+POTENTIALS = [{}, {"potential": "soft", "potential_length": 0.3}]
 
 
 def random_weights(spec, n, seed):
@@ -62,9 +65,10 @@ def test_analytic_jacobian_equals_autograd(n):
         assert (J[b] - J_ad).abs().max() <= 1e-12
 
 
+@pytest.mark.parametrize("extra", POTENTIALS, ids=["quadratic", "soft"])
 @pytest.mark.parametrize("n", [1, 2, 3])
-def test_torch_leaf_equals_casadi_leaf(n):
-    spec = random_spec(n)
+def test_torch_leaf_equals_casadi_leaf(n, extra):
+    spec = random_spec(n, **extra)
     W = random_weights(spec, n, 5)
     module = LearnedLeafModule(spec, n, W)
     rng = np.random.default_rng(6)
@@ -76,8 +80,8 @@ def test_torch_leaf_equals_casadi_leaf(n):
     w, J = chain(z, W, spec, n)
     w_goal, _ = chain(ca.MX(ca.DM(goal)), W, spec, n, jacobian=False)
     L = metric_factor(w, W, spec, n)
-    f = ca.Function("leaf", [z], [-J.T @ (w - w_goal), J.T @ L @ L.T @ J,
-                                  0.5 * ca.sumsqr(w - w_goal)])
+    grad, phi = potential(w - w_goal, W, spec)
+    f = ca.Function("leaf", [z], [-J.T @ grad, J.T @ L @ L.T @ J, phi])
     for i in range(len(Z)):
         p, M, phi = (np.asarray(x) for x in f(Z[i]))
         assert np.abs(p.ravel() - p_t[i]).max() <= 1e-10
@@ -85,3 +89,34 @@ def test_torch_leaf_equals_casadi_leaf(n):
         assert abs(phi.item() - phi_t[i]) <= 1e-10
     # module.weights() gives back the arrays it was built from
     assert all(np.array_equal(module.weights()[k], W[k]) for k in W)
+
+
+@pytest.mark.parametrize("extra", POTENTIALS, ids=["quadratic", "soft"])
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_leaf_force_is_minus_the_gradient_of_its_potential(n, extra):
+    """p = -dPhi/dz through the whole chain, by central differences of Phi."""
+    spec = random_spec(n, **extra)
+    module = LearnedLeafModule(spec, n, random_weights(spec, n, 7))
+    rng = np.random.default_rng(8)
+    Z = torch.as_tensor(rng.normal(size=(20, n)), dtype=DTYPE)
+    goal = torch.as_tensor(rng.normal(size=n), dtype=DTYPE)
+    p, _, _ = module(Z, goal)
+    h = 1e-6
+    for i in range(n):
+        dz = torch.zeros(n, dtype=DTYPE)
+        dz[i] = h
+        fd = (module(Z + dz, goal)[2] - module(Z - dz, goal)[2]) / (2 * h)
+        assert torch.all((p[:, i] + fd).abs() <= 1e-7 * (1 + p[:, i].abs()))
+
+
+def test_soft_potential_values():
+    """With the chain at the identity (initial weights), e = z - z*: Phi = sqrt(|e|^2 + l^2) - l
+    and grad = e / sqrt(|e|^2 + l^2); at |e| = 5 l, that is 0.3 (sqrt(26) - 1) and 0.98 e/|e|."""
+    spec = random_spec(2, potential="soft", potential_length=0.3)
+    module = LearnedLeafModule(spec, 2, initial_weights(spec, 2))
+    z = torch.tensor([[0.9 + 1.0, 1.2 - 1.0]], dtype=DTYPE)  # e = (0.9, 1.2), |e| = 1.5 = 5 l
+    p, _, phi = module(z, torch.tensor([1.0, -1.0], dtype=DTYPE))
+    assert abs(phi.item() - 0.3 * (np.sqrt(26.0) - 1.0)) <= 1e-12
+    assert torch.allclose(-p[0], torch.tensor([0.9, 1.2], dtype=DTYPE) / np.sqrt(1.5**2 + 0.09),
+                          atol=1e-12, rtol=0)
+    assert abs(p.norm().item() - 5 / np.sqrt(26.0)) <= 1e-12

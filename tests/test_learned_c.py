@@ -26,7 +26,8 @@ nodes:
           [0, 0, 1, 1, 0, 0]]}}
 leaves:
   l2: {node: two, type: learned, goal: [0.2, 0.1], layers: 3, features: 17, hidden: [9, 5]}
-  l3: {node: three, type: learned, goal: $g3, layers: 4, features: 23, hidden: [8]}
+  l3: {node: three, type: learned, goal: $g3, layers: 4, features: 23, hidden: [8],
+       potential: soft, potential_length: 0.2}
   l6: {node: root, type: learned, goal: [0, 0, 0, 0, 0, 0], layers: 2, features: 30}
   one: {node: root, type: regularizer}
 """

@@ -79,11 +79,19 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     goal = (f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - {prefix}_wgoal[r];\n" if goal_const else
             f"  {prefix}_chain(arg[1] + {leaf.goal.param.offset}, wg, 0);\n"
             f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - wg[r];\n")
+    if spec.potential == "soft":
+        length = float(np.exp(W["potential.log_length"][0]))
+        potential = (f"    const double rad = sqrt(acc + {length**2!r});\n"
+                     f"    phi = rad - {length!r};\n"
+                     f"    for (r = 0; r < {n}; ++r) g[r] = e[r] / rad;\n")
+    else:
+        potential = (f"    phi = 0.5 * acc;\n"
+                     f"    for (r = 0; r < {n}; ++r) g[r] = e[r];\n")
     values = {
         "P": prefix, "N": str(n), "D": str(D), "M": str(M), "NA": str(na), "NB": str(nb),
         "SCALE": repr(float(np.sqrt(2.0 / D))), "EPS": repr(float(spec.metric_eps)),
         "HIDDEN_DECL": " ".join(f"double h{i}[{h}];" for i, h in enumerate(hidden)),
-        "MLP": "".join(mlp), "LAST": last, "HLAST": str(hidden[-1]), "GOAL": goal,
+        "MLP": "".join(mlp), "LAST": last, "HLAST": str(hidden[-1]), "GOAL": goal, "POTENTIAL": potential,
         "NOFF": str(n * (n - 1) // 2), "NPAR": str(n_par),
         "SP_Z": ", ".join(map(str, _sparsity(n, 1))),
         "SP_P": ", ".join(map(str, _sparsity(n_par, 1))),

@@ -148,7 +148,8 @@ class CholeskyMetric(nn.Module):
 class LearnedLeafModule(nn.Module):
     """One learnable leaf: (z, z*) -> (p, M, Phi) on its task node.
 
-    p = -J^T (w - w*) (B, n), M = J^T M_d(w) J (B, n, n), Phi = |w - w*|^2 / 2 (B,).
+    p = -J^T grad Phi_d(e) (B, n), M = J^T M_d(w) J (B, n, n), Phi = Phi_d(e) (B,), with
+    e = w - w* and the latent potential Phi_d of :func:`treespec.leaves.learned.potential`.
     """
 
     def __init__(self, spec, n: int, weights: dict[str, np.ndarray]):
@@ -156,15 +157,24 @@ class LearnedLeafModule(nn.Module):
         self.spec, self.n = spec, n
         self.chain = CouplingChain(spec, n, weights)
         self.metric = CholeskyMetric(spec, n, weights)
+        self.log_length = nn.Parameter(torch.tensor(weights["potential.log_length"],
+                                                    dtype=DTYPE)) \
+            if spec.potential == "soft" else None
 
     def forward(self, z: torch.Tensor, goal: torch.Tensor):
         w, J = self.chain(z)
         w_goal, _ = self.chain(goal.reshape(-1, self.n), jacobian=False)
         e = w - w_goal
+        if self.log_length is not None:  # soft
+            length = torch.exp(self.log_length)
+            r = torch.sqrt((e**2).sum(-1) + length**2)
+            grad, phi = e / r[:, None], r - length
+        else:
+            grad, phi = e, 0.5 * (e**2).sum(-1)
         Md = self.metric(w)
-        p = -(J.transpose(-1, -2) @ e[:, :, None])[:, :, 0]
+        p = -(J.transpose(-1, -2) @ grad[:, :, None])[:, :, 0]
         M = J.transpose(-1, -2) @ Md @ J
-        return p, M, 0.5 * (e**2).sum(-1)
+        return p, M, phi
 
     def velocity(self, z: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         """v = M^-1 p on the task node (the independent baselines' prediction)."""
@@ -179,4 +189,6 @@ class LearnedLeafModule(nn.Module):
             out[f"chain.{m}.{name}"] = v.detach().cpu().numpy().copy()
         for k, v in self.metric.params.items():
             out[f"metric.{k}"] = v.detach().cpu().numpy().copy()
+        if self.log_length is not None:
+            out["potential.log_length"] = self.log_length.detach().cpu().numpy().copy()
         return out

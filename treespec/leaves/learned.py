@@ -3,8 +3,17 @@
 On its node (coordinates z, dimension n) the leaf is a latent child reached by
 a learned diffeomorphism w = phi(z), a chain of ``layers`` maps, with
 
-    Phi(z) = 1/2 |phi(z) - phi(z*)|^2,      M_d(w) = L(w) L(w)^T,
-    p = -J_phi^T (w - w*),                  M = J_phi^T M_d J_phi.
+    Phi(z) = Phi_d(e),  e = phi(z) - phi(z*),   M_d(w) = L(w) L(w)^T,
+    p = -J_phi^T grad Phi_d(e),                 M = J_phi^T M_d J_phi,
+
+with the latent potential (``potential``) quadratic, Phi_d = |e|^2 / 2 and
+grad = e (the paper's), or soft, Phi_d = sqrt(|e|^2 + l^2) - l and
+grad = e / sqrt(|e|^2 + l^2) (l trained, from ``potential_length``; stored as
+log l, so it stays positive): a gradient of unit
+length far from the goal and e / l near it, so the latent speed M_d^-1 grad
+need not decay with the distance, as in demonstrations that keep their speed
+up to the goal. Both are radially increasing with their only minimum at e = 0,
+so the stability argument of the paper holds for either.
 
 Coupling layer (n >= 2), with the split (a, b) of sizes (n//2, n - n//2)
 alternating from layer to layer:
@@ -66,6 +75,8 @@ def layout(spec, n: int) -> dict[str, tuple[int, ...]]:
     shapes["metric.Wd"], shapes["metric.bd"] = (n, sizes[-1]), (n,)
     n_off = n * (n - 1) // 2
     shapes["metric.Wo"], shapes["metric.bo"] = (n_off, sizes[-1]), (n_off,)
+    if spec.potential == "soft":
+        shapes["potential.log_length"] = (1,)
     return shapes
 
 
@@ -87,6 +98,8 @@ def initial_weights(spec, n: int) -> dict[str, np.ndarray]:
             out[key] = np.zeros(shape)
         elif kind == "u":
             out[key] = np.full(shape, -4.0)
+        elif kind == "log_length":  # trained from potential_length
+            out[key] = np.full(shape, np.log(spec.potential_length))
         elif kind == "bd":  # the diagonal of L starts near 1: M_d near I, speeds near |w - w*|
             out[key] = np.ones(shape)
         elif kind in ("v", "d"):
@@ -145,6 +158,15 @@ def chain(y: Any, W: dict[str, np.ndarray], spec, n: int, jacobian: bool = True)
     return y, J
 
 
+def potential(e, W: dict[str, np.ndarray], spec):
+    """(grad Phi_d(e), Phi_d(e)) of the latent potential, for one point (CasADi)."""
+    if spec.potential == "soft":
+        length = float(np.exp(W["potential.log_length"][0]))
+        r = ca.sqrt(ca.sumsqr(e) + length**2)
+        return e / r, r - length
+    return e, 0.5 * ca.sumsqr(e)
+
+
 def metric_factor(w, W: dict[str, np.ndarray], spec, n: int):
     """The lower-triangular L(w) (n x n)."""
     h = w
@@ -187,12 +209,11 @@ class Learned(Leaf):
                 w_goal = ca.DM(self.latent(self.goal.const))
             else:
                 w_goal, _ = chain(self.goal.sx(P), W, self.spec, n, jacobian=False)
-            e = w - w_goal
+            grad, phi = potential(w - w_goal, W, self.spec)
             L = metric_factor(w, W, self.spec, n)
             Md = ca.mtimes(L, L.T)
             self._fn = ca.Function(f"learned_{self.name}", [z, P],
-                                   [-ca.mtimes(J.T, e), ca.mtimes([J.T, Md, J]),
-                                    0.5 * ca.sumsqr(e)])
+                                   [-ca.mtimes(J.T, grad), ca.mtimes([J.T, Md, J]), phi])
         return self._fn
 
     def latent(self, z: np.ndarray) -> np.ndarray:
