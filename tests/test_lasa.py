@@ -69,15 +69,15 @@ def test_curve_metrics_on_known_curves():
 def test_reduced_lasa_run(tmp_path):
     import bench_lasa
 
-    from treespec import load
-
-    tree = load(ROOT / "tasks" / "lasa.yaml")
+    trees = bench_lasa.models()
+    assert trees["end_to_end"].leaves["flow"].spec.potential == "soft"
+    assert trees["end_to_end_quadratic"].leaves["flow"].spec.potential == "quadratic"
     results = []
     for name in ("Angle", "Line"):  # eager here: torch.compile costs a minute the first time
-        results += bench_lasa.evaluate_shape(tree, name, epochs=3, compile=False)
+        results += bench_lasa.evaluate_shape(trees, name, epochs=3, compile=False)
     assert [(r["shape"], r["mode"]) for r in results] == [
-        ("Angle", "end_to_end"), ("Angle", "joint_space"),
-        ("Line", "end_to_end"), ("Line", "joint_space")]
+        (s, m) for s in ("Angle", "Line")
+        for m in ("end_to_end", "end_to_end_quadratic", "joint_space")]
     for r in results:
         assert 0 <= r["not_reaching_2x"] <= r["not_reaching"] <= 7
         assert r["dtw"] >= 0 and r["train_seconds"] > 0 and r["diverged"] == 0
@@ -86,17 +86,17 @@ def test_reduced_lasa_run(tmp_path):
     path = bench_lasa.write(results, 1.0, 3, tmp_path)
     text = path.read_text()
     assert text.startswith("# LASA\n\nanalysis kept\n")
-    assert text.count("| Angle |") == 2 and "**all 2" in text
+    assert text.count("| Angle |") == 3 and text.count("**all 2") == 3
     assert (tmp_path / "results_lasa.png").read_bytes()[:4] == b"\x89PNG"
     # the leave-one-out variant, merged into the rows above; the text around the table stays
-    loo = bench_lasa.evaluate_shape(tree, "Line", epochs=1, loo=True, compile=False,
-                                    every_demo=False)
+    loo = bench_lasa.evaluate_shape(bench_lasa.models(["end_to_end", "joint_space"]), "Line",
+                                    epochs=1, loo=True, compile=False, every_demo=False)
     assert [(r["mode"], r["variant"]) for r in loo] == [
         ("end_to_end", "leave_one_out"), ("joint_space", "leave_one_out")]
     bench_lasa.write(loo, 1.0, 1, tmp_path, merge=True)
     text = path.read_text()
     assert text.startswith("# LASA\n\nanalysis kept\n") and text.count(bench_lasa.BEGIN) == 1
-    assert text.count("| Line |") == 4 and text.count("| Angle |") == 2
+    assert text.count("| Line |") == 5 and text.count("| Angle |") == 3
 
 
 def test_score_counts_a_diverging_rollout_as_not_reaching():
