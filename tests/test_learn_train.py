@@ -428,3 +428,32 @@ def test_resolve_jitters_only_the_singular_states():
     # singular (no metric on the second axis, no force there): finite, the first axis exact
     assert torch.isfinite(qd[1]).all() and float(qd[1, 0]) == pytest.approx(2.0, rel=1e-9)
     assert abs(float(qd[1, 1])) < 1e-12
+
+
+def test_soft_potential_trains_its_length_and_compiles(tmp_path):
+    """The soft latent potential: its length is trained, saved, and the compiled policy (C fast
+    path and MX) uses the trained value; the trained policy still descends its potential."""
+    tree = tree_from_text(SPIRAL.replace("hidden: [32, 16]}",
+                                         "hidden: [32, 16], potential: soft}"))
+    path, demos = spiral_demos(tmp_path / "demos.npz")
+    result = train(tree, path, tmp_path / "out", quiet(epochs=30, lr=5e-3, batch_size=64))
+    trained = tree.copy()
+    apply_weights(trained, load_weights(result.weights), result.weights)
+    log_length = trained.leaves["flow"].weights["potential.log_length"]
+    assert abs(log_length[0] - np.log(0.05)) > 1e-4  # it moved
+    leaf = trained.leaves["flow"]
+    module = LearnedLeafModule(leaf.spec, leaf.dim, leaf.weights)
+    Q = np.random.default_rng(4).uniform(-0.6, 0.6, size=(30, 2))
+    data = build_training_data(trained, [Demo("random", np.arange(30.0), Q, np.zeros_like(Q))])
+    with torch.no_grad():
+        qd_torch = policy_velocity({"flow": module}, data, trained.regularization).numpy()
+    for native in (True, False):
+        compiled = trained.compile(native=native)
+        assert (compiled.fast is not None) == native  # the C leaf, then CasADi's MX
+        qd = compiled.batch(Q)
+        assert np.abs(qd - qd_torch).max() <= 1e-10 * max(1.0, np.abs(qd).max())
+    policy = trained.compile()
+    traj = rollout(policy, np.array([d[1][0] for d in demos]), 3.0, 1e-3, method="euler")
+    for i in range(traj.shape[1]):
+        phi = np.array([policy.potential(q) for q in traj[::10, i]])
+        assert np.diff(phi).max() <= 1e-9
