@@ -449,7 +449,7 @@ def test_soft_potential_trains_its_length_and_compiles(tmp_path):
         qd_torch = policy_velocity({"flow": module}, data, trained.regularization).numpy()
     for native in (True, False):
         compiled = trained.compile(native=native)
-        assert (compiled.fast is not None) == native  # the C leaf, then CasADi's MX
+        assert compiled.backend == ("c" if native else "casadi")  # the C leaf, then MX
         qd = compiled.batch(Q)
         assert np.abs(qd - qd_torch).max() <= 1e-10 * max(1.0, np.abs(qd).max())
     policy = trained.compile()
