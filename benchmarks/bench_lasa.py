@@ -238,12 +238,15 @@ def write(results, seconds, epochs, out: Path = ROOT / "docs", merge: bool = Fal
     markers (the text around them is kept); ``merge`` adds the rows to those of the
     last run (results_lasa.json) instead of replacing them."""
     png = out / "results_lasa.png"
-    if any("_policy" in r for r in results):
-        figure(results, png)
     clean = [{k: v for k, v in r.items() if k != "_policy"} for r in results]
     store = out / "results_lasa.json"
     if merge and store.exists():
         clean = _merge(json.loads(store.read_text()), clean)
+    drawn = {r["shape"] for r in results if "_policy" in r}
+    if drawn and drawn == {r["shape"] for r in clean}:  # a panel for every shape of the table
+        figure(results, png)
+    elif drawn:
+        print(f"{png.name} left as it was: this run trained {len(drawn)} of the table's shapes")
     store.write_text(json.dumps(clean, indent=1) + "\n")
     command = command or f"python benchmarks/bench_lasa.py --epochs {epochs}"
     block = f"""`{command}` on {platform.machine()}, {os.cpu_count()} cores

@@ -93,7 +93,13 @@ def test_reduced_lasa_run(tmp_path):
                                     epochs=1, loo=True, compile=False, every_demo=False)
     assert [(r["mode"], r["variant"]) for r in loo] == [
         ("end_to_end", "leave_one_out"), ("joint_space", "leave_one_out")]
+    png = (tmp_path / "results_lasa.png").read_bytes()
     bench_lasa.write(loo, 1.0, 1, tmp_path, merge=True)
+    assert (tmp_path / "results_lasa.png").read_bytes() == png  # no policies: figure kept
+    again = bench_lasa.evaluate_shape(bench_lasa.models(["end_to_end"]), "Line", epochs=1,
+                                      compile=False)
+    bench_lasa.write(again, 1.0, 1, tmp_path, merge=True)  # one of two shapes: figure kept
+    assert (tmp_path / "results_lasa.png").read_bytes() == png
     text = path.read_text()
     assert text.startswith("# LASA\n\nanalysis kept\n") and text.count(bench_lasa.BEGIN) == 1
     assert text.count("| Line |") == 5 and text.count("| Angle |") == 3

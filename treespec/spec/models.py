@@ -197,10 +197,11 @@ class LearnedLeaf(Model):
     metric_eps: Positive = 1.0e-3
     potential: Literal["quadratic", "soft"] = Field(
         "quadratic", description="the latent potential of e = phi(z) - phi(z*): quadratic "
-        "|e|^2 / 2 (the paper's); soft sqrt(|e|^2 + l^2) - l with l = potential_length, "
-        "whose gradient has unit length far from the goal and is e / l near it (speed kept "
-        "up to the goal, as recorded demonstrations move)")
-    potential_length: Positive = Field(0.05, description="l of the soft potential")
+        "|e|^2 / 2 (the paper's); soft sqrt(|e|^2 + l^2) - l, whose gradient has unit "
+        "length far from the goal and is e / l near it (speed kept up to the goal, as "
+        "recorded demonstrations move)")
+    potential_length: Positive = Field(0.05, description="l of the soft potential before "
+                                       "training (training adjusts it)")
     seed: Annotated[int, Field(ge=0)] = 0
 
 
