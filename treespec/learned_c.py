@@ -43,7 +43,7 @@ def _sparsity(rows: int, cols: int) -> list[int]:
 
 def leaf_source(prefix: str, leaf, n_par: int) -> str:
     """C source of one learned leaf; the entry point is ``prefix`` (CasADi's ABI)."""
-    from .leaves.learned import split
+    from .leaves.learned import soft_length, split
 
     spec, n, W = leaf.spec, leaf.dim, leaf.weights
     D, M, na = spec.features, spec.layers, n // 2
@@ -80,7 +80,7 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
             f"  {prefix}_chain(arg[1] + {leaf.goal.param.offset}, wg, 0);\n"
             f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - wg[r];\n")
     if spec.potential == "soft":
-        length = float(np.exp(W["potential.log_length"][0]))
+        length = soft_length(W)
         potential = (f"    const double rad = sqrt(acc + {length**2!r});\n"
                      f"    phi = rad - {length!r};\n"
                      f"    for (r = 0; r < {n}; ++r) g[r] = e[r] / rad;\n")

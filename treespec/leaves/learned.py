@@ -158,10 +158,15 @@ def chain(y: Any, W: dict[str, np.ndarray], spec, n: int, jacobian: bool = True)
     return y, J
 
 
+def soft_length(W: dict[str, np.ndarray]) -> float:
+    """l of the soft potential, from its stored log."""
+    return float(np.exp(W["potential.log_length"][0]))
+
+
 def potential(e, W: dict[str, np.ndarray], spec):
     """(grad Phi_d(e), Phi_d(e)) of the latent potential, for one point (CasADi)."""
     if spec.potential == "soft":
-        length = float(np.exp(W["potential.log_length"][0]))
+        length = soft_length(W)
         r = ca.sqrt(ca.sumsqr(e) + length**2)
         return e / r, r - length
     return e, 0.5 * ca.sumsqr(e)
