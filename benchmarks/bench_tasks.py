@@ -118,8 +118,8 @@ def reseed(tree, seed: int) -> None:
 
     for leaf in tree.leaves.values():
         if leaf.learnable:
-            leaf.weights = initial_weights(leaf.spec.model_copy(update={"seed": seed}),
-                                           leaf.dim)
+            leaf.set_weights(initial_weights(leaf.spec.model_copy(update={"seed": seed}),
+                                             leaf.dim))
 
 
 def summarise(rows: list[dict]) -> dict:
