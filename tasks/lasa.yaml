@@ -3,7 +3,9 @@
 # (the paper's defaults: 10 coupling layers x 200 features), the goal at the origin where
 # every preprocessed demonstration ends. benchmarks/bench_lasa.py trains one per shape.
 # The soft latent potential keeps the speed up to the goal, as the recorded handwriting
-# does (the paper's quadratic one slows down all the way in; docs/learning.md).
+# does (the paper's quadratic one slows down all the way in; docs/learning.md). Its length
+# starts at 0.5, about the size of the shapes: 0.05 let the rollouts of two shapes run away
+# from the demonstrations (docs/results-lasa.md).
 # Training: small batches (the number of Adam steps matters more than their size here),
 # the learning rate decaying from 5e-3 to 1e-5 over the 300 epochs, and torch.compile
 # (about 3x faster epochs on CPU; see docs/results-lasa.md).
@@ -12,7 +14,7 @@ name: lasa
 robot: {dof: 2}
 root: {regularization: 0.0}
 leaves:
-  flow: {node: root, type: learned, goal: [0.0, 0.0], potential: soft, potential_length: 0.05}
+  flow: {node: root, type: learned, goal: [0.0, 0.0], potential: soft, potential_length: 0.5}
 train:
   epochs: 300
   lr: 5.0e-3
