@@ -200,8 +200,9 @@ class LearnedLeaf(Model):
         "|e|^2 / 2 (the paper's); soft sqrt(|e|^2 + l^2) - l, whose gradient has unit "
         "length far from the goal and is e / l near it (speed kept up to the goal, as "
         "recorded demonstrations move)")
-    potential_length: Positive = Field(0.05, description="l of the soft potential before "
-                                       "training (training adjusts it)")
+    potential_length: Positive = Field(0.5, description="l of the soft potential before "
+                                       "training (training adjusts it); about the size of "
+                                       "the motion, in the node's units")
     seed: Annotated[int, Field(ge=0)] = 0
 
 
