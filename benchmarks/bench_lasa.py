@@ -226,10 +226,12 @@ BEGIN, END = markers(REPORT)
 
 
 def _merge(old: list[dict], new: list[dict]) -> list[dict]:
+    """The rows of ``old`` with those of ``new`` in place of the ones they redo, sorted:
+    all-demonstration rows first, then by shape and mode (runs over a few shapes at a
+    time would otherwise leave the table in the order they happened to run)."""
     key = lambda r: (r["shape"], r["mode"], r["variant"])  # noqa: E731
-    fresh = {key(r): r for r in new}
-    merged = [fresh.pop(key(r), r) for r in old]
-    return merged + list(fresh.values())
+    rows = {key(r): r for r in old} | {key(r): r for r in new}
+    return sorted(rows.values(), key=lambda r: (r["variant"] != "all", r["shape"], r["mode"]))
 
 
 def write(results, seconds, epochs, out: Path = ROOT / "docs", merge: bool = False,

@@ -105,6 +105,21 @@ def test_reduced_lasa_run(tmp_path):
     assert text.count("| Line |") == 5 and text.count("| Angle |") == 3
 
 
+def test_merge_replaces_redone_rows_and_sorts():
+    import bench_lasa
+
+    def row(shape, mode, variant, v):
+        return {"shape": shape, "mode": mode, "variant": variant, "dtw": v}
+
+    old = [row("Line", "joint_space", "all", 1), row("Angle", "end_to_end", "leave_one_out", 2),
+           row("Line", "end_to_end", "all", 3)]
+    new = [row("Line", "end_to_end", "all", 4), row("Angle", "end_to_end", "all", 5)]
+    merged = bench_lasa._merge(old, new)
+    assert [(r["shape"], r["mode"], r["variant"], r["dtw"]) for r in merged] == [
+        ("Angle", "end_to_end", "all", 5), ("Line", "end_to_end", "all", 4),
+        ("Line", "joint_space", "all", 1), ("Angle", "end_to_end", "leave_one_out", 2)]
+
+
 def test_score_counts_a_diverging_rollout_as_not_reaching():
     import bench_lasa
 
