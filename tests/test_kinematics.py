@@ -47,15 +47,26 @@ def pinocchio_frames(robot, frames, q):
     pin.forwardKinematics(model, data, qp)
     pin.updateFramePlacements(model, data)
     pin.computeJointJacobians(model, data, qp)
-    cols = [model.joints[j.pin_id].idx_v for j in sorted(
-        (j for j in robot.joints if j.index is not None), key=lambda j: j.index)]
     outs = []
     for name in frames:
         fid = robot.frame_id(name)
-        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:, cols]
+        J = reduced_jacobian(robot, pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED))
         outs += [data.oMf[fid].translation, data.oMf[fid].rotation.ravel(order="F"),
                  J[:3].ravel(order="F"), J[3:].ravel(order="F")]
     return np.concatenate(outs)
+
+
+def reduced_jacobian(robot, J_full):
+    """Pinocchio's Jacobian over every joint -> over treespec's q, by the chain rule:
+    an active joint's column, plus multiplier x the column of each joint mimicking it."""
+    J = np.zeros((J_full.shape[0], robot.dof))
+    for j in robot.joints:
+        col = robot.model.joints[j.pin_id].idx_v
+        if j.index is not None:
+            J[:, j.index] += J_full[:, col]
+        elif j.follows is not None:
+            J[:, j.follows] += j.multiplier * J_full[:, col]
+    return J
 
 
 @pytest.mark.parametrize("name", ARMS)
@@ -70,9 +81,10 @@ def test_forward_kinematics_matches_pinocchio(name, rng):
 
 
 def test_locked_joints_and_axis_jacobian(rng):
-    """A Panda with fingers locked: axis Jacobian w x (R e_k) and locked values."""
+    """A Panda with fingers locked: axis Jacobian w x (R e_k) and locked values; the second
+    finger joint mimics the first (its <mimic>), so it takes the first one's value."""
     spec = UrdfRobotSpec(urdf="panda", joints=[f"panda_joint{i}" for i in range(1, 8)],
-                         locked={"panda_finger_joint1": 0.03, "panda_finger_joint2": 0.01})
+                         locked={"panda_finger_joint1": 0.03})
     robot = build_urdf_robot(spec, Path("."), SourceMap("t"))
     assert robot.dof == 7
     q = ca.SX.sym("q", 7)
@@ -84,7 +96,7 @@ def test_locked_joints_and_axis_jacobian(rng):
     fid = robot.frame_id("panda_leftfinger")
     for qn in random_configurations(robot, rng, 50):
         qp = robot.pinocchio_q(qn)
-        assert qp[7] == 0.03 and qp[8] == 0.01
+        assert qp[7] == 0.03 and qp[8] == 0.03
         pin.forwardKinematics(model, data, qp)
         pin.updateFramePlacements(model, data)
         pin.computeJointJacobians(model, data, qp)

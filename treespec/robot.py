@@ -15,7 +15,7 @@ import importlib.metadata
 import os
 import sys
 import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -74,8 +74,21 @@ class Joint:
     axis: np.ndarray  # unit axis in the joint frame
     placement: np.ndarray  # 4x4 transform parent joint -> this joint at q = 0
     parent: int  # Pinocchio id of the parent joint (0 = universe)
-    index: int | None  # index in treespec's q, or None when locked
+    index: int | None  # index in treespec's q, or None when locked or mimicking
     locked_value: float = 0.0
+    # a <mimic> joint: value = multiplier * q[follows] + offset (``follows`` None: the joint
+    # it mimics is locked, and ``locked_value`` already holds the result)
+    follows: int | None = None
+    multiplier: float = 1.0
+    offset: float = 0.0
+
+    def value(self, q):
+        """This joint's coordinate for treespec's ``q`` (numpy or CasADi)."""
+        if self.index is not None:
+            return q[self.index]
+        if self.follows is not None:
+            return self.multiplier * q[self.follows] + self.offset
+        return self.locked_value
 
 
 @dataclass
@@ -128,7 +141,7 @@ class Robot:
         qp = pin.neutral(self.model)
         for j in self.joints:
             jm = self.model.joints[j.pin_id]
-            value = q[j.index] if j.index is not None else j.locked_value
+            value = j.value(q)
             if j.kind == "continuous":
                 qp[jm.idx_q:jm.idx_q + 2] = [np.cos(value), np.sin(value)]
             else:
@@ -170,7 +183,7 @@ class Kinematics:
         if jid not in self._world:
             j = self._by_id[jid]
             R0, p0 = self.joint_placement(j.parent)
-            value = self.q[j.index] if j.index is not None else ca.SX(j.locked_value)
+            value = j.value(self.q)
             Rp, pp = ca.DM(j.placement[:3, :3]), ca.DM(j.placement[:3, 3])
             R = R0 @ Rp
             p = p0 + R0 @ pp
@@ -189,27 +202,29 @@ class Kinematics:
         Rf, pf = ca.DM(f.placement.rotation), ca.DM(f.placement.translation)
         return R0 @ Rf, p0 + R0 @ pf, f.parentJoint
 
-    def _active_chain(self, jid: int) -> list[tuple[Joint, int]]:
-        """The active joints that move joint ``jid``, with their index in q."""
+    def _active_chain(self, jid: int) -> list[tuple[Joint, int, float]]:
+        """The joints that move joint ``jid`` with q: (joint, column in q, d value / d q)."""
         chain = [self._by_id[i] for i in self.robot.model.supports[jid] if i in self._by_id]
-        return [(j, j.index) for j in chain if j.index is not None]
+        out = [(j, j.index, 1.0) for j in chain if j.index is not None]
+        return out + [(j, j.follows, j.multiplier) for j in chain
+                      if j.index is None and j.follows is not None]
 
     def point_jacobian(self, jid: int, point: ca.SX) -> ca.SX:
         """d(point)/dq for a point rigidly attached to joint ``jid`` (3 x dof)."""
         J = ca.SX.zeros(3, self.robot.dof)
-        for j, col in self._active_chain(jid):
+        for j, col, k in self._active_chain(jid):
             R, o = self.joint_placement(j.pin_id)
             a = R @ ca.DM(j.axis)
-            J[:, col] = a if j.kind == "prismatic" else ca.cross(a, point - o)
+            J[:, col] += k * (a if j.kind == "prismatic" else ca.cross(a, point - o))
         return J
 
     def angular_jacobian(self, jid: int) -> ca.SX:
         """World angular velocity Jacobian of joint ``jid``'s body (3 x dof)."""
         J = ca.SX.zeros(3, self.robot.dof)
-        for j, col in self._active_chain(jid):
+        for j, col, k in self._active_chain(jid):
             if j.kind != "prismatic":
                 R, _ = self.joint_placement(j.pin_id)
-                J[:, col] = R @ ca.DM(j.axis)
+                J[:, col] += k * (R @ ca.DM(j.axis))
         return J
 
 
@@ -224,13 +239,34 @@ def _joint_kind(shortname: str) -> str | None:
     return None
 
 
-def _joint_axis(jm) -> np.ndarray:
+def _joint_axis(jm) -> np.ndarray | None:
+    """The joint's unit axis; None when the URDF gives a zero (or non-finite) axis."""
     inner = jm.extract()
     axis = getattr(inner, "axis", None)
     if axis is None:
         axis = inner.getMotionAxis()
     axis = np.asarray(axis, dtype=float).reshape(3)
-    return axis / np.linalg.norm(axis)
+    norm = float(np.linalg.norm(axis))
+    if not np.isfinite(norm) or norm < 1e-9:
+        return None
+    return axis / norm
+
+
+def _mimics(path: Path) -> dict[str, tuple[str, float, float]]:
+    """``<mimic>`` elements of the URDF: joint -> (joint it follows, multiplier, offset)."""
+    import xml.etree.ElementTree as ET
+
+    out = {}
+    for joint in ET.parse(path).getroot().iter("joint"):
+        mimic = joint.find("mimic")
+        if mimic is not None:
+            try:
+                mult = float(mimic.get("multiplier", "1"))
+                off = float(mimic.get("offset", "0"))
+            except ValueError:
+                mult = off = float("nan")
+            out[str(joint.get("name"))] = (str(mimic.get("joint")), mult, off)
+    return out
 
 
 def _resolve_urdf(spec: UrdfRobotSpec, base_dir: Path, smap: SourceMap) -> tuple[str, Path]:
@@ -287,9 +323,10 @@ def _captured_stderr():
 
 
 def build_urdf_robot(spec: UrdfRobotSpec, base_dir: Path, smap: SourceMap) -> Robot:
-    """Parse the URDF, check joints, and split them into active and locked."""
+    """Parse the URDF, check joints, and split them into active, mimicking and locked."""
     name, path = _resolve_urdf(spec, base_dir, smap)
     model = _parse_urdf(path, smap)
+    mimics = _mimics(path)
     movable: dict[str, tuple[int, str]] = {}
     for jid in range(1, model.njoints):
         jm = model.joints[jid]
@@ -302,28 +339,94 @@ def build_urdf_robot(spec: UrdfRobotSpec, base_dir: Path, smap: SourceMap) -> Ro
                                         "prismatic joints"))
         movable[model.names[jid]] = (jid, kind)
     active = list(spec.joints) if spec.joints is not None else \
-        [n for n in movable if n not in spec.locked]
+        [n for n in movable if n not in spec.locked and n not in mimics]
     _check_joint_names(active, spec.locked, movable, smap)
-    joints, lower, upper = [], [], []
+    limits = {n: _limits(model, jid, kind, n, path, smap) for n, (jid, kind) in movable.items()}
+    _check_mimics(mimics, active, spec.locked, movable, smap)
+    joints = []
     for jname, (jid, kind) in movable.items():
         jm = model.joints[jid]
-        index = active.index(jname) if jname in active else None
-        lo, hi = (-np.inf, np.inf) if kind == "continuous" else \
-            (model.lowerPositionLimit[jm.idx_q], model.upperPositionLimit[jm.idx_q])
-        locked = spec.locked.get(jname, float(np.clip(0.0, lo, hi)))
-        joints.append(Joint(jid, jname, kind, _joint_axis(jm),
-                            model.jointPlacements[jid].homogeneous, model.parents[jid],
-                            index, locked))
-    for jname in active:
-        j = joints[[x.name for x in joints].index(jname)]
-        jm = model.joints[j.pin_id]
-        if j.kind == "continuous":
-            lower.append(-np.inf)
-            upper.append(np.inf)
-        else:
-            lower.append(model.lowerPositionLimit[jm.idx_q])
-            upper.append(model.upperPositionLimit[jm.idx_q])
-    return Robot(name, active, np.array(lower), np.array(upper), model, joints, path)
+        axis = _joint_axis(jm)
+        if axis is None:
+            raise RobotError(smap.issue(("robot", "urdf"), f"{path.name}: joint '{jname}' has "
+                                        "a zero axis; give <axis xyz=...> a non-zero vector"))
+        lo, hi = limits[jname]
+        locked = _locked_value(spec, jname, lo, hi, smap)
+        joints.append(Joint(jid, jname, kind, axis, model.jointPlacements[jid].homogeneous,
+                            model.parents[jid], active.index(jname) if jname in active else None,
+                            locked))
+    joints = _resolve_mimics(joints, mimics, active)
+    lower = np.array([limits[j][0] for j in active])
+    upper = np.array([limits[j][1] for j in active])
+    return Robot(name, active, lower, upper, model, joints, path)
+
+
+def _limits(model, jid: int, kind: str, name: str, path: Path, smap: SourceMap):
+    """(lower, upper) of a joint: +-inf for continuous ones; ordered and not NaN."""
+    if kind == "continuous":
+        return -np.inf, np.inf
+    idx = model.joints[jid].idx_q
+    lo, hi = float(model.lowerPositionLimit[idx]), float(model.upperPositionLimit[idx])
+    if np.isnan(lo) or np.isnan(hi) or lo > hi:
+        raise RobotError(smap.issue(("robot", "urdf"), f"{path.name}: joint '{name}' has lower "
+                                    f"limit {lo} above its upper limit {hi}; fix its <limit>"))
+    return lo, hi
+
+
+def _locked_value(spec: UrdfRobotSpec, name: str, lo: float, hi: float, smap: SourceMap) -> float:
+    if name not in spec.locked:
+        return float(np.clip(0.0, lo, hi))
+    value = spec.locked[name]
+    if not lo - 1e-12 <= value <= hi + 1e-12:
+        raise RobotError(smap.issue(("robot", "locked", name), f"joint '{name}' is locked at "
+                                    f"{value}, outside its limits [{lo}, {hi}]"))
+    return value
+
+
+def _check_mimics(mimics, active, locked, movable, smap: SourceMap) -> None:
+    """A <mimic> joint follows another: it is never active, and locked only consistently."""
+    issues = []
+    for name, (master, mult, off) in mimics.items():
+        if name not in movable:
+            continue
+        where = ("robot", "joints", active.index(name)) if name in active else ("robot", "urdf")
+        why = None
+        if master not in movable or master in mimics or not (np.isfinite(mult)
+                                                              and np.isfinite(off)):
+            why = (f"joint '{name}' mimics '{master}', which is not a movable joint of its own "
+                   "or has a non-finite multiplier or offset; treespec cannot follow it")
+        elif name in active:
+            why = (f"joint '{name}' mimics '{master}' (value = {mult:g} x {master} + {off:g}) "
+                   f"and cannot be active; list '{master}' instead")
+        elif name in locked:
+            want = mult * locked[master] + off if master in locked else None
+            if want is None or abs(locked[name] - want) > 1e-9:
+                where = ("robot", "locked", name)
+                why = (f"joint '{name}' mimics '{master}' (value = {mult:g} x {master} + "
+                       f"{off:g}); " + (f"locking it at {locked[name]} disagrees with "
+                                        f"{want:g}" if want is not None else
+                                        f"it follows '{master}', which is not locked") +
+                       "; leave it out of 'locked'")
+        if why:
+            issues.append(smap.issue(where, why))
+    if issues:
+        raise SpecError(issues)
+
+
+def _resolve_mimics(joints: list[Joint], mimics, active: list[str]) -> list[Joint]:
+    """Mimic joints follow an active joint through q, or a locked one's value."""
+    by_name = {j.name: j for j in joints}
+    out = []
+    for j in joints:
+        if j.name in mimics and j.index is None:
+            master, mult, off = mimics[j.name]
+            m = by_name[master]
+            if m.index is not None:
+                j = replace(j, follows=m.index, multiplier=mult, offset=off)
+            else:
+                j = replace(j, locked_value=mult * m.locked_value + off)
+        out.append(j)
+    return out
 
 
 def _check_joint_names(active, locked, movable, smap: SourceMap) -> None:
@@ -355,6 +458,9 @@ def build_point_robot(spec: PointRobotSpec, smap: SourceMap) -> Robot:
         if arr.shape != (n,):
             raise SpecError(smap.issue(("robot", key), f"expected {n} values (one per dof), "
                                        f"found {arr.size}"))
+    if np.any(np.isnan(lower)) or np.any(np.isnan(upper)):
+        raise SpecError(smap.issue(("robot", "lower" if np.any(np.isnan(lower)) else "upper"),
+                                   "limits must be numbers or +-.inf, not NaN"))
     if np.any(lower >= upper):
         raise SpecError(smap.issue(("robot", "lower"), "every lower limit must be below its upper"))
     return Robot(f"point{n}", [f"q{i}" for i in range(n)], lower, upper)

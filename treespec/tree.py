@@ -14,6 +14,7 @@ from pathlib import Path
 from .errors import SpecError, TreespecError, did_you_mean
 from .leaves import LEAVES, Leaf, LeafContext
 from .maps import MAPS, EdgeMap, MapContext
+from .maps.expression import RESERVED
 from .params import Params
 from .robot import Robot, build_robot
 from .spec import LoadedSpec, load_spec
@@ -97,6 +98,28 @@ class Tree:
         return "\n".join(lines)
 
 
+def _check_names(spec, smap) -> None:
+    """Names that would collide: a node called 'root', parameters that shadow an
+    expression's names or differ only in case (one C macro each in the export)."""
+    issues = []
+    if "root" in spec.nodes:
+        issues.append(smap.issue(("nodes", "root"), "'root' is the configuration q and has no "
+                                 "parent; give this node another name", at_key=True))
+    seen: dict[str, str] = {}
+    for name in spec.parameters:
+        if name in RESERVED:
+            issues.append(smap.issue(("parameters", name), f"'{name}' is a reserved name in "
+                                     "expressions (x, pi and the functions); rename the "
+                                     "parameter", at_key=True))
+        if name.lower() in seen:
+            issues.append(smap.issue(("parameters", name), f"'{name}' and "
+                                     f"'{seen[name.lower()]}' differ only in case; the C export "
+                                     "names parameters case-insensitively", at_key=True))
+        seen.setdefault(name.lower(), name)
+    if issues:
+        raise SpecError(issues)
+
+
 def _order(spec, smap) -> list[str]:
     """Node names in topological order; raise on unknown parents and cycles."""
     known = ["root", *spec.nodes]
@@ -126,6 +149,7 @@ def _order(spec, smap) -> list[str]:
 def build_tree(loaded: LoadedSpec) -> Tree:
     """Semantic pass: LoadedSpec -> Tree, with located errors."""
     spec, smap = loaded.spec, loaded.source
+    _check_names(spec, smap)
     robot = build_robot(spec.robot, loaded.base_dir, smap)
     params = Params(spec.parameters)
     nodes = {"root": Node("root", robot.dof)}

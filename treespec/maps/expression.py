@@ -32,6 +32,12 @@ BINARY: dict[type, Callable[[Any, Any], Any]] = {
 }
 UNARY: dict[type, Callable[[Any], Any]] = {ast.USub: operator.neg, ast.UAdd: operator.pos}
 CONSTANTS = {"pi": math.pi}
+RESERVED = frozenset({"x", *CONSTANTS, *FUNCTIONS})  # no parameter may take these names
+# bounds on one expression: far above a hand-written formula, far below what exhausts
+# Python's parser or CasADi (a 20,000-character expression ended in a RecursionError)
+MAX_LENGTH = 4000
+MAX_NODES = 2000
+MAX_DEPTH = 50
 
 
 class ExpressionError(Exception):
@@ -47,19 +53,41 @@ class Translator:
         self.sizes = sizes  # variable name -> vector size
 
     def parse(self, text: str) -> ast.expr:
+        if len(text) > MAX_LENGTH:
+            raise ExpressionError(f"the expression is {len(text)} characters long; at most "
+                                  f"{MAX_LENGTH} (split it over nodes)", 1)
+        if _nesting(text) > MAX_DEPTH:
+            raise ExpressionError(f"the expression nests parentheses or brackets deeper than "
+                                  f"{MAX_DEPTH}", 1)
         try:
-            return ast.parse(text, mode="eval").body
+            tree = ast.parse(text, mode="eval").body
         except SyntaxError as exc:
             raise ExpressionError(f"syntax error: {exc.msg}", exc.offset or 1) from None
+        except (RecursionError, MemoryError, ValueError):
+            raise ExpressionError("the expression is too deeply nested to parse", 1) from None
+        count = sum(1 for _ in ast.walk(tree))
+        if count > MAX_NODES or _depth(tree) > MAX_DEPTH:
+            raise ExpressionError(f"the expression has {count} terms or nests deeper than "
+                                  f"{MAX_DEPTH}; at most {MAX_NODES} terms (split it over "
+                                  "nodes)", 1)
+        return tree
 
     def build(self, node: ast.expr, env: dict[str, ca.SX]) -> Any:
         if isinstance(node, ast.Constant) and isinstance(node.value, int | float) \
                 and not isinstance(node.value, bool):
-            return float(node.value)
+            try:
+                value = float(node.value)
+            except OverflowError:
+                value = math.inf
+            if not math.isfinite(value):
+                raise ExpressionError(f"the number '{ast.unparse(node)[:20]}' is not a finite "
+                                      "double", node.col_offset + 1)
+            return value
         if isinstance(node, ast.BinOp) and type(node.op) in BINARY:
-            return BINARY[type(node.op)](self.build(node.left, env), self.build(node.right, env))
+            return _folded(node, BINARY[type(node.op)], self.build(node.left, env),
+                           self.build(node.right, env))
         if isinstance(node, ast.UnaryOp) and type(node.op) in UNARY:
-            return UNARY[type(node.op)](self.build(node.operand, env))
+            return _folded(node, UNARY[type(node.op)], self.build(node.operand, env))
         if isinstance(node, ast.Name):
             return self._name(node, env)
         if isinstance(node, ast.Subscript):
@@ -104,7 +132,46 @@ class Translator:
         if node.keywords or len(node.args) != want:
             raise ExpressionError(f"{fn.id} takes {want} argument(s)", node.col_offset + 1)
         args = [self.build(a, env) for a in node.args]
+        if all(isinstance(a, float) for a in args):  # constant: fold in Python, checked
+            return _folded(node, lambda *v: float(FUNCTIONS[fn.id](*v)), *args)
         return FUNCTIONS[fn.id](*args)
+
+
+def _folded(node: ast.expr, op, *args):
+    """``op(*args)``; when every argument is a constant, the folded value must be finite."""
+    if not all(isinstance(a, float) for a in args):
+        return op(*args)
+    try:
+        value = op(*args)
+    except (OverflowError, ZeroDivisionError, ValueError):
+        value = math.nan
+    if isinstance(value, complex) or not math.isfinite(value):
+        raise ExpressionError(f"'{ast.unparse(node)[:40]}' is a constant that is not a finite "
+                              "number (overflow, division by zero or outside the function's "
+                              "domain)", node.col_offset + 1)
+    return value
+
+
+def _nesting(text: str) -> int:
+    """The deepest nesting of brackets in ``text`` (checked before Python's parser sees it)."""
+    depth = deepest = 0
+    for ch in text:
+        if ch in "([{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in ")]}":
+            depth -= 1
+    return deepest
+
+
+def _depth(node: ast.AST) -> int:
+    """The depth of an expression tree, without recursion."""
+    deepest, stack = 0, [(node, 1)]
+    while stack:
+        item, d = stack.pop()
+        deepest = max(deepest, d)
+        stack.extend((child, d + 1) for child in ast.iter_child_nodes(item))
+    return deepest
 
 
 class Expression(EdgeMap):
@@ -123,7 +190,8 @@ class Expression(EdgeMap):
                 self.trees.append(tree)
             except ExpressionError as exc:
                 issues.append(ctx.smap.issue((*ctx.path, "expr", i),
-                                             f"{exc} (at character {exc.col} of '{text}')"))
+                                             f"{exc} (at character {exc.col} of "
+                                             f"'{text if len(text) <= 80 else text[:77] + '...'}')"))
         if issues:
             raise SpecError(issues)
         return len(self.trees)

@@ -12,7 +12,7 @@ from pydantic import ValidationError
 
 from ..errors import Issue, SpecError, did_you_mean
 from .models import SPEC_VERSION, Spec
-from .source import SourceMap, dotted, load_yaml, read_yaml
+from .source import SourceMap, dotted, load_yaml, read_text
 
 __all__ = [
     "LoadedSpec", "SourceMap", "Spec", "dotted", "load_spec", "load_spec_text", "parse_spec",
@@ -76,8 +76,9 @@ def parse_spec(data: Any, smap: SourceMap, base_dir: Path, text: str = "") -> Lo
 def load_spec(path: str | Path) -> LoadedSpec:
     """Read and validate one spec file."""
     path = Path(path)
-    data, smap = read_yaml(path)
-    return parse_spec(data, smap, path.resolve().parent, path.read_text(encoding="utf-8"))
+    text = read_text(path)
+    data, smap = load_yaml(text, str(path))
+    return parse_spec(data, smap, path.resolve().parent, text)
 
 
 def load_spec_text(text: str, file: str = "<string>", base_dir: str | Path = ".") -> LoadedSpec:

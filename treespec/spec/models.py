@@ -9,9 +9,12 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints
+from pydantic import AllowInfNan, BaseModel, ConfigDict, Discriminator, Field, StringConstraints, Tag
 
 SPEC_VERSION = 1
+# the resolve is an unrolled Cholesky of dof^3 / 6 multiply-adds in straight-line code:
+# 64 dof compile in seconds, 1000 did not compile in 300 s
+MAX_DOF = 64
 
 ParamRef = Annotated[str, StringConstraints(pattern=r"^\$[A-Za-z_][A-Za-z0-9_]*$")]
 Name = Annotated[str, StringConstraints(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
@@ -23,7 +26,12 @@ NonNegative = Annotated[float, Field(ge=0)]
 
 
 class Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # NaN and infinity are refused in every number of a spec (YAML reads .nan and .inf);
+    # the few fields where infinity means something say so with LimitValue
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+LimitValue = Annotated[float, AllowInfNan(True)]  # +-inf: unbounded; NaN refused in robot.py
 
 
 # --------------------------------------------------------------------- robot
@@ -38,12 +46,30 @@ class UrdfRobotSpec(Model):
 class PointRobotSpec(Model):
     """An abstract point system: q in R^dof, no URDF (tests, 2-D learning)."""
 
-    dof: Annotated[int, Field(ge=1, le=1000)]
-    lower: Vector | None = Field(None, description="optional lower limits, one per dof")
-    upper: Vector | None = Field(None, description="optional upper limits, one per dof")
+    dof: Annotated[int, Field(ge=1, le=MAX_DOF)]
+    lower: list[LimitValue] | None = Field(None, description="optional lower limits, one per "
+                                           "dof; -.inf for unbounded")
+    upper: list[LimitValue] | None = Field(None, description="optional upper limits, one per "
+                                           "dof; .inf for unbounded")
 
 
-RobotSpec = UrdfRobotSpec | PointRobotSpec
+def _robot_kind(value) -> str | None:
+    if isinstance(value, dict):
+        if "urdf" in value:
+            return "urdf"
+        if "dof" in value:
+            return "point"
+        return None
+    return "urdf" if isinstance(value, UrdfRobotSpec) else "point" \
+        if isinstance(value, PointRobotSpec) else None
+
+
+RobotSpec = Annotated[
+    Annotated[UrdfRobotSpec, Tag("urdf")] | Annotated[PointRobotSpec, Tag("point")],
+    Discriminator(_robot_kind, custom_error_type="robot_kind",
+                  custom_error_message="a robot needs 'urdf' (a URDF file or an "
+                  "example-robot-data name) or 'dof' (a point system)"),
+]
 
 
 class RootSpec(Model):

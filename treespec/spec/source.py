@@ -66,40 +66,101 @@ def dotted(path: PathKey) -> str:
     return text
 
 
-def _mark(node: yaml.Node) -> tuple[int, int]:
+# Limits on what one spec may make the loader do. A spec is a page or two of YAML:
+# these are far above any real one and far below what exhausts the machine.
+MAX_BYTES = 1 << 20  # 1 MiB of text
+MAX_DEPTH = 64  # nested mappings and lists
+MAX_VALUES = 100_000  # values after expanding aliases (a few hundred in a real spec)
+
+
+def _mark(node) -> tuple[int, int]:
     return node.start_mark.line + 1, node.start_mark.column + 1
 
 
+def _at(file: str, node, message: str, path: PathKey = ()) -> SpecError:
+    line, col = _mark(node)
+    return SpecError(Issue(Location(file, line, col), dotted(path), message))
+
+
 class _Builder:
+    """Plain data from a composed YAML graph, each value's position recorded.
+
+    Aliases are expanded here (PyYAML's composer shares the aliased node), so
+    this is where a spec's size is bounded: ``MAX_VALUES`` values in all, no
+    alias inside itself.
+    """
+
     def __init__(self, smap: SourceMap):
         self.smap = smap
         self.constructor = yaml.SafeLoader("")  # scalar resolution only
+        self.count = 0
+        self.active: set[int] = set()  # ids of the collections being built (recursive aliases)
 
     def build(self, node: yaml.Node, path: PathKey) -> Any:
+        self.count += 1
+        if self.count > MAX_VALUES:
+            raise _at(self.smap.file, node, f"the spec expands to more than {MAX_VALUES} values "
+                      "(aliases that repeat aliases?); treespec reads specs up to that size", path)
+        if id(node) in self.active:
+            raise _at(self.smap.file, node, "a YAML alias refers to a collection that contains "
+                      "it (a recursive alias)", path)
         self.smap.positions[path] = _mark(node)
-        if isinstance(node, yaml.MappingNode):
-            out: dict[Any, Any] = {}
-            for knode, vnode in node.value:
-                key = self.constructor.construct_object(knode)
-                if not isinstance(key, str | int | float | bool):
-                    raise SpecError(self.smap.issue(path, "mapping keys must be plain scalars"))
-                key = str(key)
-                if key in out:
-                    line, col = _mark(knode)
-                    raise SpecError(Issue(Location(self.smap.file, line, col),
-                                          dotted((*path, key)), "duplicate key"))
-                self.smap.key_positions[path + (key,)] = _mark(knode)
-                out[key] = self.build(vnode, (*path, key))
-            return out
-        if isinstance(node, yaml.SequenceNode):
-            return [self.build(v, (*path, i)) for i, v in enumerate(node.value)]
+        if isinstance(node, yaml.MappingNode | yaml.SequenceNode):
+            self.active.add(id(node))
+            try:
+                if isinstance(node, yaml.MappingNode):
+                    return self._mapping(node, path)
+                return [self.build(v, (*path, i)) for i, v in enumerate(node.value)]
+            finally:
+                self.active.discard(id(node))
         return self.constructor.construct_object(node)
+
+    def _mapping(self, node: yaml.MappingNode, path: PathKey) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for knode, vnode in node.value:
+            key = self._key(knode, path)
+            if key in out:
+                raise _at(self.smap.file, knode, "duplicate key", (*path, key))
+            self.smap.key_positions[path + (key,)] = _mark(knode)
+            out[key] = self.build(vnode, (*path, key))
+        return out
+
+    def _key(self, knode: yaml.Node, path: PathKey) -> str:
+        file = self.smap.file
+        if knode.tag == "tag:yaml.org,2002:merge":
+            raise _at(file, knode, "YAML merge keys ('<<') are not supported; write the fields "
+                      "out (an alias of a whole value, '*name', works)", path)
+        if not isinstance(knode, yaml.ScalarNode):
+            raise _at(file, knode, "mapping keys must be plain names, not lists or mappings", path)
+        key = self.constructor.construct_object(knode)
+        if isinstance(key, bool):
+            raise _at(file, knode, f"the key '{knode.value}' reads as the boolean {key} in YAML; "
+                      f"quote it ('{knode.value}': ...) to use it as a name", path)
+        if not isinstance(key, str | int | float):
+            raise _at(file, knode, "mapping keys must be plain names", path)
+        return str(key)
+
+
+def _check_events(text: str, file: str) -> None:
+    """Refuse nesting deeper than ``MAX_DEPTH`` before composing (PyYAML's composer recurses)."""
+    depth = 0
+    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        if isinstance(event, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise _at(file, event, f"the spec nests deeper than {MAX_DEPTH} levels")
+        elif isinstance(event, yaml.CollectionEndEvent):
+            depth -= 1
 
 
 def load_yaml(text: str, file: str) -> tuple[Any, SourceMap]:
     """Parse YAML ``text`` (safe tags only) and record each value's position."""
     smap = SourceMap(file)
+    if len(text) > MAX_BYTES:
+        raise SpecError(Issue(Location(file, 1, 1), "", f"the spec is {len(text)} characters "
+                              f"long; treespec reads specs up to {MAX_BYTES}"))
     try:
+        _check_events(text, file)
         node = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
@@ -120,11 +181,35 @@ def load_yaml(text: str, file: str) -> tuple[Any, SourceMap]:
     return data, smap
 
 
-def read_yaml(path: str | Path) -> tuple[Any, SourceMap]:
+def decode_text(raw: bytes, file: str) -> str:
+    """UTF-8 text of a spec; any other encoding is an error at the first bad byte."""
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")) or (len(raw) > 1 and b"\x00" in raw[:2]):
+        raise SpecError(Issue(Location(file, 1, 1), "", "the file looks like UTF-16; treespec "
+                              "reads UTF-8 specs (re-save it as UTF-8)"))
+    if len(raw) > MAX_BYTES:
+        raise SpecError(Issue(Location(file, 1, 1), "", f"the spec is {len(raw)} bytes long; "
+                              f"treespec reads specs up to {MAX_BYTES}"))
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        before = raw[:exc.start]
+        line = before.count(b"\n") + 1
+        col = len(before[before.rfind(b"\n") + 1:].decode("utf-8", "replace")) + 1
+        raise SpecError(Issue(Location(file, line, col), "", f"byte 0x{raw[exc.start]:02x} is "
+                              "not UTF-8; treespec reads UTF-8 specs")) from None
+
+
+def read_text(path: str | Path) -> str:
+    """A spec file's text, decoded as UTF-8 (located error otherwise)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_BYTES + 1)
     except OSError as exc:
         issue = Issue(Location(str(path)), "", f"cannot read the spec: {exc.strerror}")
         raise SpecError(issue) from None
-    return load_yaml(text, str(path))
+    return decode_text(raw, str(path))
+
+
+def read_yaml(path: str | Path) -> tuple[Any, SourceMap]:
+    return load_yaml(read_text(path), str(Path(path)))
