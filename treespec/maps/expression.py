@@ -189,9 +189,9 @@ class Expression(EdgeMap):
                 self.translator.build(tree, trial)  # checks names, indices, calls
                 self.trees.append(tree)
             except ExpressionError as exc:
+                shown = text if len(text) <= 80 else text[:77] + "..."
                 issues.append(ctx.smap.issue((*ctx.path, "expr", i),
-                                             f"{exc} (at character {exc.col} of "
-                                             f"'{text if len(text) <= 80 else text[:77] + '...'}')"))
+                                             f"{exc} (at character {exc.col} of '{shown}')"))
         if issues:
             raise SpecError(issues)
         return len(self.trees)
