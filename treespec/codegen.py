@@ -29,7 +29,7 @@ from pathlib import Path
 import casadi as ca
 
 from .errors import ExportError
-from .native import find_compiler
+from .native import FAST_MATH_GUARD, compiler_command, find_compiler
 
 STRICT_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic")
 TEMPLATES = Path(__file__).with_name("templates")
@@ -67,7 +67,7 @@ def _casadi_source(name: str, functions: dict[str, ca.Function], extra: str = ""
         for f in deployed:
             cg.add(f)
         src = Path(cg.generate(tmp + "/")).read_text()
-    return _mark_parameters_used(src) + extra, sizes
+    return FAST_MATH_GUARD + _mark_parameters_used(src) + extra, sizes
 
 
 _DEFINITION = re.compile(r"^(?:static )?[A-Za-z_][\w \*]*\b\w+\(([^()]*)\)\s*\{\s*$")
@@ -153,12 +153,15 @@ def generate_c(policy) -> dict[str, str]:
     }
 
 
-def test_build(directory: Path, name: str, cc: str) -> tuple[bool, str]:
+def test_build(directory: Path, name: str, cc: list[str]) -> tuple[bool, str]:
     """Compile ``<name>.c`` and the example with strict flags; (ok, compiler output)."""
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [cc, *STRICT_FLAGS, "-o", f"{tmp}/example", str(directory / "example_main.c"),
+        cmd = [*cc, *STRICT_FLAGS, "-o", f"{tmp}/example", str(directory / "example_main.c"),
                str(directory / f"{name}.c"), "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            return False, f"the compiler could not be run: {exc}"
     return proc.returncode == 0, proc.stderr.strip()
 
 
@@ -177,7 +180,7 @@ def export_c(policy, directory: str | Path, build: bool = True) -> ExportResult:
         result.messages.append("no C compiler found (set CC): the sources are written but "
                                "could not be test-built")
         return result
-    ok, log = test_build(directory, policy.name, result.compiler)
+    ok, log = test_build(directory, policy.name, compiler_command() or [])
     if not ok:
         raise ExportError(f"{directory / (policy.name + '.c')}: the generated C does not build "
                           f"with {result.compiler} {' '.join(STRICT_FLAGS)}:\n{log}")

@@ -68,6 +68,22 @@ class ExportError(TreespecError):
     """Generated code could not be written or built."""
 
 
+class NativeBuildError(ExportError):
+    """The C fast path could not be built: no compiler, a failing one, an unwritable cache."""
+
+
+class NonFiniteError(TreespecError, ValueError):
+    """A policy was called with, or returned, NaN or infinity (the C's status 1 and 2)."""
+
+    def __init__(self, message: str, status: int):
+        super().__init__(message)
+        self.status = status
+
+
+class TreespecWarning(UserWarning):
+    """Something worked, but not as well as it could (the slower path was taken, ...)."""
+
+
 def did_you_mean(name: str, known: Iterable[str]) -> str:
     """Return ``"; known: a, b"`` plus a close match suggestion, for error texts."""
     known = list(known)

@@ -13,15 +13,12 @@ it, and the export appends this source to the policy's C file.
 
 from __future__ import annotations
 
-import hashlib
-import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from .native import cache_dir, find_compiler
+from .native import compile_shared
 
 TEMPLATES = Path(__file__).with_name("templates")
 
@@ -107,24 +104,12 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     return "".join(src)
 
 
-def build_external(prefix: str, source: str) -> ca.Function | None:
-    """Compile ``source`` (cached by hash) and wrap ``prefix`` with casadi.external."""
-    cc = find_compiler()
-    if cc is None:
-        return None
-    key = hashlib.sha256(source.encode()).hexdigest()[:20]
-    lib = cache_dir() / f"{prefix}-{key}.so"
-    if not lib.exists():
-        lib.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory() as tmp:
-            c_file = Path(tmp) / f"{prefix}.c"
-            c_file.write_text("#include <math.h>\n" + source)
-            out = Path(tmp) / lib.name
-            proc = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(c_file),
-                                   "-lm"], capture_output=True, text=True)
-            if proc.returncode != 0:
-                return None
-            out.replace(lib)
+def build_external(prefix: str, source: str) -> ca.Function:
+    """Compile ``source`` (cached) and wrap ``prefix`` with casadi.external.
+
+    Raises :class:`~treespec.errors.NativeBuildError` when it cannot be built.
+    """
+    lib = compile_shared(prefix, "#include <math.h>\n" + source, ("-O2",))
     return ca.external(prefix, str(lib))
 
 
@@ -136,9 +121,6 @@ def fast_leaves(tree) -> tuple[dict[str, ca.Function], str]:
             continue
         prefix = f"{tree.name}_leaf_{name}"
         src = leaf_source(prefix, leaf, tree.params.size)
-        f = build_external(prefix, src)
-        if f is None:
-            return {}, ""
-        functions[name] = f
+        functions[name] = build_external(prefix, src)
         sources.append(src)
     return functions, "".join(sources)

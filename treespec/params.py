@@ -45,7 +45,11 @@ class Params:
             if name not in self.items:
                 raise KeyError(f"unknown parameter '{name}'" + did_you_mean(name, self.items))
             p = self.items[name]
-            arr = np.asarray(value, dtype=float).ravel()
+            arr = np.asarray(value, dtype=float)
+            if arr.ndim > 1:
+                raise ValueError(f"parameter '{name}' is a vector of size {p.size}, got an "
+                                 f"array of shape {arr.shape}")
+            arr = arr.ravel()
             if arr.size != p.size:
                 raise ValueError(f"parameter '{name}' has size {p.size}, got {arr.size}")
             vec[p.offset:p.offset + p.size] = arr

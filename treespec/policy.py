@@ -9,13 +9,14 @@ is available, else through CasADi's virtual machine. The other outputs
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from . import __version__
-from .errors import TreespecError, did_you_mean
+from .errors import NativeBuildError, NonFiniteError, TreespecError, TreespecWarning, did_you_mean
 from .params import Params
 
 MANIFEST = "manifest.json"
@@ -26,7 +27,14 @@ class Policy:
 
     Attributes: ``name``; ``joint_names`` (the order of q); ``params`` (the
     parameter layout); ``functions`` (CasADi Functions by role: ``policy``,
-    ``terms``, ``potential``, ``task_<node>``, ``leaf_<leaf>``).
+    ``terms``, ``potential``, ``task_<node>``, ``leaf_<leaf>``); ``native_message``
+    (why the C fast path is not used, or None).
+
+    Calls check their input: q must have shape (dof,) (``batch``: (N, dof)),
+    parameters their names and sizes. NaN or infinity in q or the parameters, or
+    in the result, raise :class:`~treespec.errors.NonFiniteError` with the
+    exported C's status (1 input, 2 result), on the C and the CasADi path alike.
+    A policy may be called from several threads at once.
     """
 
     def __init__(self, name: str, joint_names: list[str], params: Params,
@@ -36,15 +44,12 @@ class Policy:
         self.functions = functions
         self.manifest = manifest
         self.dof = len(self.joint_names)
+        self._qshape = (self.dof,)
         self._tree = tree  # kept for the learned leaves' C (``fast``), built when first needed
         self._fast: tuple[dict[str, ca.Function], str] | None = None
         self._fast_built = False
-        self._native = None
-        if native:
-            fast = self.fast
-            f, extra = (fast[0]["c_policy"], fast[1]) if fast else (functions["c_policy"], "")
-            self._native = _load_native(f, self.dof, params.size, extra)
-        self._native_has_defaults = False  # whether its parameter buffer holds the defaults
+        self.native_message: str | None = None
+        self._native = self._build_native() if native else None
         self._maps: dict[int, ca.Function] = {}
 
     # ------------------------------------------------------------ building
@@ -60,8 +65,8 @@ class Policy:
     def fast(self) -> tuple[dict[str, ca.Function], str] | None:
         """Deployable functions whose learned leaves call hand-written C, and that C.
 
-        None when the policy has no such leaves, no C compiler is found, or it was
-        loaded from disk (no tree): then the MX code of ``functions`` serves.
+        None when the policy has no such leaves, or their C could not be built
+        (then the MX code of ``functions`` serves, with a warning saying why).
         """
         if not self._fast_built:
             self._fast_built = True
@@ -69,11 +74,37 @@ class Policy:
                 from .blocks import deploy_functions
                 from .learned_c import fast_leaves
 
-                leaf_functions, source = fast_leaves(self._tree)
+                try:
+                    leaf_functions, source = fast_leaves(self._tree)
+                except NativeBuildError as exc:
+                    self._slow(f"{exc}; the learned leaves run as CasADi's generic code "
+                               "(5-10x slower)")
+                    return None
                 if leaf_functions:
                     self._fast = (deploy_functions(self._tree, leaf_functions=leaf_functions),
                                   source)
         return self._fast
+
+    def _build_native(self):
+        from .native import NativeFunction, build_library
+
+        fast = self.fast
+        f, extra = (fast[0]["c_policy"], fast[1]) if fast else (self.functions["c_policy"], "")
+        # learned leaves' loops vectorise only at -O3 with the machine's vector width (4x here);
+        # the library is built for, and cached on, the machine that calls it
+        flags = ("-O3", "-march=native") if extra else ("-O2",)
+        try:
+            lib = build_library(f, flags, extra)
+        except NativeBuildError as exc:
+            self._slow(f"{exc}; the policy runs on CasADi's virtual machine instead (10-30x "
+                       "slower)")
+            return None
+        return NativeFunction(lib, f.name(), self.dof, self.params.size, self.dof,
+                              self.params.defaults)
+
+    def _slow(self, message: str) -> None:
+        self.native_message = message
+        warnings.warn(message, TreespecWarning, stacklevel=4)
 
     @property
     def backend(self) -> str:
@@ -90,45 +121,137 @@ class Policy:
         except ValueError as exc:
             raise TreespecError(str(exc)) from None
 
+    def _as_q(self, q) -> np.ndarray:
+        """q as a float array of shape (dof,), or a TreespecError saying what it is."""
+        try:
+            arr = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            raise TreespecError(f"q must be {self.dof} numbers (joints "
+                                f"{', '.join(self.joint_names)}), got {type(q).__name__}"
+                                ) from None
+        if arr.shape != self._qshape:
+            hint = "; for many states use policy.batch" if arr.ndim == 2 else ""
+            raise TreespecError(f"q must have shape ({self.dof},), one value per joint "
+                                f"({', '.join(self.joint_names)}); got shape {arr.shape}{hint}")
+        return arr
+
     def __call__(self, q, **params) -> np.ndarray:
         """qd (dof,) for q (dof,); parameters by name override their defaults."""
         native = self._native
-        if native is not None:
-            if params or not self._native_has_defaults:  # copy parameters only when they change
-                native.set_params(self._pvec(params))
-                self._native_has_defaults = not params
-            return native.one(q)
-        return np.asarray(self.functions["policy"](q, self._pvec(params))).reshape(-1)
+        if native is None:
+            return self._casadi_one(q, params)
+        try:  # this thread's buffers (the checks here cost about 0.1 us)
+            b = native._local.b
+        except AttributeError:
+            b = native.buffers()
+        try:
+            if q.shape != self._qshape:
+                raise ValueError
+            b.q[:] = q
+        except (AttributeError, TypeError, ValueError):  # a list, a wrong shape, not numbers
+            b.q[:] = self._as_q(q)
+        if params:
+            b.p[:self.params.size] = self._pvec(params)
+            rc = native._one(b.pq, b.pp, b.pout)
+        else:
+            rc = native._one(b.pq, native.defaults_ptr, b.pout)
+        if rc:
+            raise self._nonfinite(rc, b.q, params)
+        return b.out.copy()
+
+    def _casadi_one(self, q, params: dict) -> np.ndarray:
+        qv, pv = self._as_q(q), self._pvec(params)
+        if not (np.isfinite(qv).all() and np.isfinite(pv).all()):
+            raise self._nonfinite(1, qv, params)
+        out = np.asarray(self.functions["policy"](qv, pv)).reshape(-1)
+        if not np.isfinite(out).all():
+            raise self._nonfinite(2, qv, params)
+        return out
+
+    def _nonfinite(self, status: int, q: np.ndarray, params: dict) -> NonFiniteError:
+        if status == 1:
+            bad = [self.joint_names[i] for i in np.flatnonzero(~np.isfinite(q))]
+            pv = self._pvec(params)
+            bad += [p.name for p in self.params.items.values()
+                    if not np.isfinite(pv[p.offset:p.offset + p.size]).all()]
+            return NonFiniteError(f"NaN or infinity in the input ({', '.join(bad)}); the "
+                                  "policy returns nothing for it (status 1)", 1)
+        return NonFiniteError("the policy's result is not finite at this q (a singular "
+                              "metric with regularization 0, or a formula outside its "
+                              "domain); status 2", 2)
 
     def batch(self, Q, **params) -> np.ndarray:
-        """qd (N, dof) for Q (N, dof). A parameter may be given per state, shape (N, size)."""
-        Q = np.atleast_2d(np.asarray(Q, dtype=float))
-        P = self._batch_params(Q.shape[0], params)
+        """qd (N, dof) for Q (N, dof). A parameter may be given per state, shape (N, size).
+
+        Raises :class:`~treespec.errors.NonFiniteError` for the first state whose input
+        or result is not finite; :meth:`batch_status` reports each state instead.
+        """
+        out, status = self.batch_status(Q, **params)
+        if status is not None and status.any():
+            k = int(np.flatnonzero(status)[0])
+            raise NonFiniteError(f"state {k} of {len(status)}: " + str(self._nonfinite(
+                int(status[k]), np.asarray(Q, float)[k], {}).issues[0].message),
+                int(status[k]))
+        return out
+
+    def batch_status(self, Q, **params) -> tuple[np.ndarray, np.ndarray | None]:
+        """(qd (N, dof), status): each state's status (0 ok, 1 input, 2 result not
+        finite; its qd zeroed), or None when all succeeded."""
+        Q = self._as_batch(Q)
+        n = Q.shape[0]
+        if n == 0:
+            return np.zeros((0, self.dof)), None
+        P = self._batch_params(n, params)
         if self._native is not None:
             return self._native.many(Q, P)
-        f = self._maps.get(Q.shape[0])
+        f = self._maps.get(n)
         if f is None:
-            f = self._maps[Q.shape[0]] = self.functions["policy"].map(Q.shape[0], "serial")
-        Pm = np.broadcast_to(P, (Q.shape[0], self.params.size)) if P.ndim == 1 else P
-        return np.asarray(f(Q.T, Pm.T)).T
+            f = self._maps[n] = self.functions["policy"].map(n, "serial")
+        Pm = np.broadcast_to(P, (n, self.params.size)) if P.ndim == 1 else P
+        out = np.asarray(f(Q.T, Pm.T)).T.reshape(n, self.dof)
+        status = np.where(np.isfinite(Q).all(1) & np.isfinite(Pm).all(1), 0, 1)
+        status[(status == 0) & ~np.isfinite(out).all(1)] = 2
+        if not status.any():
+            return out, None
+        out[status != 0] = 0.0
+        return out, status.astype(np.intc)
+
+    def _as_batch(self, Q) -> np.ndarray:
+        try:
+            arr = np.asarray(Q, dtype=float)
+        except (TypeError, ValueError):
+            raise TreespecError(f"Q must be an array of shape (N, {self.dof}) of numbers") \
+                from None
+        if arr.ndim != 2 or arr.shape[1] != self.dof:
+            raise TreespecError(f"Q must have shape (N, {self.dof}), one row per state and "
+                                f"one column per joint; got shape {arr.shape}")
+        return arr
 
     def _batch_params(self, n: int, params: dict) -> np.ndarray:
-        per_state = {k: np.asarray(v, float) for k, v in params.items()
-                     if np.ndim(v) == 2}
+        per_state = {k: v for k, v in params.items() if np.ndim(v) == 2}
         base = self._pvec({k: v for k, v in params.items() if k not in per_state})
         if not per_state:
             return base
         P = np.tile(base, (n, 1))
         for k, v in per_state.items():
-            item = self.params.items[k]
-            P[:, item.offset:item.offset + item.size] = v
+            item = self.params.items.get(k)
+            if item is None:
+                raise TreespecError(f"unknown parameter '{k}'" + did_you_mean(k, self.params.items))
+            try:
+                arr = np.asarray(v, dtype=float)
+            except (TypeError, ValueError):
+                raise TreespecError(f"parameter '{k}' must be numbers") from None
+            if arr.shape != (n, item.size):
+                raise TreespecError(f"parameter '{k}' per state must have shape ({n}, "
+                                    f"{item.size}); got {arr.shape}")
+            P[:, item.offset:item.offset + item.size] = arr
         return P
 
     def _call(self, role: str, q, params: dict):
         if role not in self.functions:
             known = [k for k in self.functions if k.startswith(role.split("_")[0])]
             raise TreespecError(f"no function '{role}'" + did_you_mean(role, known))
-        out = self.functions[role](np.asarray(q, float), self._pvec(params))
+        out = self.functions[role](self._as_q(q), self._pvec(params))
         out = out if isinstance(out, tuple) else (out,)
         return tuple(np.asarray(o) for o in out)
 
@@ -171,16 +294,6 @@ class Policy:
     def __repr__(self) -> str:
         return (f"Policy('{self.name}', dof={self.dof}, params={list(self.params.items)}, "
                 f"backend={self.backend})")
-
-
-def _load_native(f: ca.Function, dof: int, n_par: int, extra_source: str = ""):
-    from .native import NativeFunction, build_library
-
-    # learned leaves' loops vectorise only at -O3 with the machine's vector width (4x here);
-    # the library is built for, and cached on, the machine that calls it
-    flags = ("-O3", "-march=native") if extra_source else ("-O2",)
-    lib = build_library(f, flags, extra_source)
-    return None if lib is None else NativeFunction(lib, f.name(), dof, n_par, dof)
 
 
 def build_manifest(tree) -> dict:

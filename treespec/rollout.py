@@ -16,8 +16,17 @@ def rollout(policy, q0, duration: float, dt: float, method: str = "rk4", **param
     out = np.empty((steps + 1, *q.shape))
     out[0] = q
 
+    with_status = getattr(policy, "batch_status", None)  # any object with batch() also works
+
     def f(x):
-        return policy.batch(x, **params)
+        if with_status is None:
+            return policy.batch(x, **params)
+        # a state whose input or result is not finite continues as NaN (a diverged rollout
+        # stays visible in the trajectory instead of ending every rollout of the batch)
+        qd, status = with_status(x, **params)
+        if status is not None:
+            qd[status != 0] = np.nan
+        return qd
 
     for k in range(steps):
         if method == "euler":

@@ -54,6 +54,16 @@ class JointSpacePolicy:
                 h = np.maximum(h, 0.0)
         return h
 
+    def batch_status(self, Q) -> tuple[np.ndarray, np.ndarray | None]:
+        """As :meth:`treespec.policy.Policy.batch_status`: non-finite rows status 1 or 2."""
+        Q = np.atleast_2d(np.asarray(Q, dtype=float))
+        out = self.batch(Q)
+        status = np.where(np.isfinite(Q).all(1), np.where(np.isfinite(out).all(1), 0, 2), 1)
+        if not status.any():
+            return out, None
+        out[status != 0] = 0.0
+        return out, status.astype(np.intc)
+
     def __call__(self, q) -> np.ndarray:
         return self.batch(q)[0]
 
