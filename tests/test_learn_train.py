@@ -107,7 +107,7 @@ def test_cosine_schedule_decays_to_lr_final(tmp_path):
     expected = [final + (lr - final) * (1 + np.cos(np.pi * e / epochs)) / 2 for e in range(epochs)]
     assert result.lrs == pytest.approx(expected, rel=1e-12)
     rows = (tmp_path / "out" / "loss.csv").read_text().splitlines()
-    assert rows[0] == "epoch,train,validation,lr" and float(rows[-1].split(",")[3]) == \
+    assert rows[0] == "epoch,train,validation,lr,run" and float(rows[-1].split(",")[3]) == \
         pytest.approx(expected[-1], rel=1e-12)
     constant = train(tree, path, tmp_path / "c", quiet(epochs=3, lr=lr, batch_size=128))
     assert constant.lrs == [lr] * 3
@@ -310,16 +310,16 @@ def test_single_link_disables_the_other_learned_leaves(tmp_path):
 def test_weights_that_do_not_match(spiral, tmp_path):
     tree, _, result, _ = spiral
     other = tree_from_text(SPIRAL.replace("features: 40", "features: 41"))
-    with pytest.raises(WeightsError, match="another version of the spec"):
+    with pytest.raises(WeightsError, match="trained for other learned leaves"):
         other.compile(weights=result.weights)
     with pytest.raises(WeightsError, match="leaf 'flow' does not match the spec"):
         apply_weights(other.copy(), load_weights(result.weights), result.weights,
-                      check_hash=False)
+                      check_spec=False)
     renamed = tree_from_text(SPIRAL.replace("flow:", "flow2:"))
     with pytest.raises(WeightsError, match=r"in the file only \['flow'\], in the spec only "
                                            r"\['flow2'\]"):
         apply_weights(renamed.copy(), load_weights(result.weights), result.weights,
-                      check_hash=False)
+                      check_spec=False)
     bogus = tmp_path / "w.safetensors"
     bogus.write_bytes(b"not a file")
     with pytest.raises(WeightsError, match="not a safetensors file"):

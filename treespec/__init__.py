@@ -11,7 +11,8 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 from .errors import SpecError, TreespecError  # noqa: E402  (after __version__, used by policy)
-from .policy import Policy, load_policy  # noqa: E402
+from .policy import Policy  # noqa: E402
+from .saved import load_policy  # noqa: E402
 from .tree import Tree, build_tree, load  # noqa: E402
 
 __all__ = [

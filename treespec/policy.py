@@ -8,7 +8,6 @@ is available, else through CasADi's virtual machine. The other outputs
 
 from __future__ import annotations
 
-import json
 import warnings
 from pathlib import Path
 
@@ -18,8 +17,7 @@ import numpy as np
 from . import __version__
 from .errors import NativeBuildError, NonFiniteError, TreespecError, TreespecWarning, did_you_mean
 from .params import Params
-
-MANIFEST = "manifest.json"
+from .weights import weights_key
 
 
 class Policy:
@@ -276,14 +274,11 @@ class Policy:
 
     # ------------------------------------------------------------- storage
     def save(self, directory: str | Path) -> Path:
-        """Write every Function (CasADi serialization) and ``manifest.json``."""
-        directory = Path(directory)
-        directory.mkdir(parents=True, exist_ok=True)
-        for role, f in self.functions.items():
-            f.save(str(directory / f"{role}.casadi"))
-        manifest = dict(self.manifest, functions=sorted(self.functions))
-        (directory / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
-        return directory
+        """Write the policy as data: its spec, URDF and weights, every CasADi Function
+        (for use without treespec) and ``manifest.json`` (see :mod:`treespec.saved`)."""
+        from .saved import save_policy
+
+        return save_policy(self, directory)
 
     def export_c(self, directory: str | Path, build: bool = True):
         """Write the dependency-free C99 export (see :mod:`treespec.codegen`)."""
@@ -299,9 +294,10 @@ class Policy:
 def build_manifest(tree) -> dict:
     return {
         "treespec_version": __version__,
-        "format": 1,
+        "format": 2,
         "name": tree.name,
         "spec_sha256": tree.source.sha256,
+        "weights_key": weights_key(tree),
         "spec_file": tree.source.source.file,
         "dof": tree.robot.dof,
         "joint_names": tree.robot.joint_names,
@@ -314,14 +310,3 @@ def build_manifest(tree) -> dict:
     }
 
 
-def load_policy(directory: str | Path, native: bool = True) -> Policy:
-    """Load a policy written by :meth:`Policy.save` (no spec or URDF needed)."""
-    directory = Path(directory)
-    try:
-        manifest = json.loads((directory / MANIFEST).read_text())
-        functions = {role: ca.Function.load(str(directory / f"{role}.casadi"))
-                     for role in manifest["functions"]}
-    except (OSError, KeyError, ValueError, RuntimeError) as exc:
-        raise TreespecError(f"{directory}: not a saved treespec policy ({exc})") from None
-    params = Params({p["name"]: p["default"] for p in manifest["parameters"]})
-    return Policy(manifest["name"], manifest["joint_names"], params, functions, manifest, native)

@@ -322,9 +322,13 @@ def _captured_stderr():
             os.close(saved)
 
 
-def build_urdf_robot(spec: UrdfRobotSpec, base_dir: Path, smap: SourceMap) -> Robot:
+def build_urdf_robot(spec: UrdfRobotSpec, base_dir: Path, smap: SourceMap,
+                     urdf: Path | None = None) -> Robot:
     """Parse the URDF, check joints, and split them into active, mimicking and locked."""
-    name, path = _resolve_urdf(spec, base_dir, smap)
+    if urdf is None:
+        name, path = _resolve_urdf(spec, base_dir, smap)
+    else:
+        name, path = spec.urdf if spec.urdf in ROBOTS else Path(spec.urdf).stem, urdf
     model = _parse_urdf(path, smap)
     mimics = _mimics(path)
     movable: dict[str, tuple[int, str]] = {}
@@ -466,7 +470,9 @@ def build_point_robot(spec: PointRobotSpec, smap: SourceMap) -> Robot:
     return Robot(f"point{n}", [f"q{i}" for i in range(n)], lower, upper)
 
 
-def build_robot(spec: UrdfRobotSpec | PointRobotSpec, base_dir: Path, smap: SourceMap) -> Robot:
+def build_robot(spec: UrdfRobotSpec | PointRobotSpec, base_dir: Path, smap: SourceMap,
+                urdf: Path | None = None) -> Robot:
+    """The spec's robot; ``urdf`` replaces the file it names (a saved policy's copy)."""
     if isinstance(spec, PointRobotSpec):
         return build_point_robot(spec, smap)
-    return build_urdf_robot(spec, base_dir, smap)
+    return build_urdf_robot(spec, base_dir, smap, urdf)

@@ -8,10 +8,11 @@ references. Past it, the compiler trusts the IR.
 from __future__ import annotations
 
 import copy
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from .errors import SpecError, TreespecError, did_you_mean
+from .errors import SpecError, TreespecError, TreespecWarning, did_you_mean
 from .leaves import LEAVES, Leaf, LeafContext
 from .maps import MAPS, EdgeMap, MapContext
 from .maps.expression import RESERVED
@@ -61,11 +62,14 @@ class Tree:
         """Every node but the root, parents before children."""
         return [n for n in self.nodes.values() if n.parent is not None]
 
-    def compile(self, weights: str | Path | None = None, native: bool = True):
+    def compile(self, weights: str | Path | None = None, native: bool = True,
+                check_spec: bool = True):
         """Compile into a callable :class:`~treespec.policy.Policy`.
 
         ``weights``: a file written by ``treespec train``; its learned weights
         are baked into the CasADi graph as constants (no torch at run time).
+        ``check_spec=False`` uses weights trained for other learned leaves or
+        another tree above them, as long as the shapes fit.
         """
         from .policy import Policy
 
@@ -74,7 +78,12 @@ class Tree:
         from .weights import apply_weights, load_weights
 
         tree = self.copy()
-        apply_weights(tree, load_weights(weights), weights)
+        loaded = load_weights(weights)
+        if not loaded.complete:
+            warnings.warn(f"{weights}: a checkpoint of training run {loaded.run} at epoch "
+                          f"{loaded.epoch}, which had not finished (its best weights so far)",
+                          TreespecWarning, stacklevel=2)
+        apply_weights(tree, loaded, weights, check_spec=check_spec)
         return Policy.from_tree(tree, native=native)
 
     def copy(self) -> Tree:
@@ -146,11 +155,14 @@ def _order(spec, smap) -> list[str]:
     return sorted(spec.nodes, key=lambda n: depth[n])
 
 
-def build_tree(loaded: LoadedSpec) -> Tree:
-    """Semantic pass: LoadedSpec -> Tree, with located errors."""
+def build_tree(loaded: LoadedSpec, urdf: Path | None = None) -> Tree:
+    """Semantic pass: LoadedSpec -> Tree, with located errors.
+
+    ``urdf`` replaces the file the spec's robot names (a saved policy's copy).
+    """
     spec, smap = loaded.spec, loaded.source
     _check_names(spec, smap)
-    robot = build_robot(spec.robot, loaded.base_dir, smap)
+    robot = build_robot(spec.robot, loaded.base_dir, smap, urdf)
     params = Params(spec.parameters)
     nodes = {"root": Node("root", robot.dof)}
     for name in _order(spec, smap):

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,7 +19,7 @@ import numpy as np
 import torch
 
 from ..errors import TreespecError
-from ..weights import Weights, save_weights
+from ..weights import Weights, load_weights, save_weights, weights_key
 from .data import TrainingData, build_training_data
 from .demos import load_spec_demos
 from .joint_space import build_mlp, mlp_weights
@@ -147,11 +149,13 @@ def _schedule(opt, config: TrainConfig):
     raise TreespecError(f"unknown lr_schedule '{config.lr_schedule}'; known: constant, cosine")
 
 
-def _weights_file(tree, config, modules, mlp) -> Weights:
+def _weights_file(tree, config, modules, mlp, run: str = "", complete: bool = True,
+                  epoch: int = 0) -> Weights:
+    key = weights_key(tree)
     if config.mode == "joint_space":
-        return Weights(mlp_weights(mlp), tree.source.sha256, "joint_space", {}, [],
+        return Weights(mlp_weights(mlp), key, "joint_space", {}, [],
                        {"joint_names": json.dumps(tree.robot.joint_names),
-                        "hidden": json.dumps(config.hidden)})
+                        "hidden": json.dumps(config.hidden)}, run, complete, epoch)
     arrays, leaves = {}, {}
     for k, module in modules.items():
         w = module.weights()
@@ -159,7 +163,7 @@ def _weights_file(tree, config, modules, mlp) -> Weights:
         leaves[k] = {"node": tree.leaves[k].node, "dim": tree.leaves[k].dim,
                      "shapes": {a: list(v.shape) for a, v in w.items()}}
     disabled = [k for k, leaf in tree.leaves.items() if leaf.learnable and k not in modules]
-    return Weights(arrays, tree.source.sha256, config.mode, leaves, disabled)
+    return Weights(arrays, key, config.mode, leaves, disabled, {}, run, complete, epoch)
 
 
 def _progress(enabled: bool, total: int):
@@ -171,9 +175,116 @@ def _progress(enabled: bool, total: int):
                     TimeElapsedColumn(), disable=not enabled, transient=False)
 
 
+OUTPUTS = ("weights.safetensors", "checkpoint.safetensors", "loss.csv", "loss.png", "run.json")
+RESUME = "~resume."  # checkpoint tensors that are not weights ('~' is never in a leaf name)
+
+
+@dataclass
+class _State:
+    """Where a run is: what a checkpoint holds besides the best weights."""
+
+    run: str
+    epoch: int = 0
+    best: float = float("inf")
+    best_epoch: int = 0
+    history: list = field(default_factory=list)
+    lrs: list = field(default_factory=list)
+
+
+def _checkpoint(out: Path, best: Weights, state: _State, rng, opt, schedule, modules,
+                mlp) -> None:
+    """Best weights so far (``complete: false``) plus what ``--resume`` needs."""
+    current = {f"{RESUME}w.{k}": v for k, v in _current(modules, mlp).items()}
+    adam = opt.state_dict()
+    for i, st in adam["state"].items():
+        for k, v in st.items():
+            current[f"{RESUME}adam.{i}.{k}"] = np.atleast_1d(v.detach().cpu().numpy()
+                                                             ).astype(np.float64)
+    meta = {"epoch": state.epoch, "best": state.best, "best_epoch": state.best_epoch,
+            "history": state.history, "lrs": state.lrs, "rng": rng.bit_generator.state,
+            "schedule": schedule.state_dict() if schedule is not None else None}
+    ckpt = Weights({**best.arrays, **current}, best.spec_key, best.mode, best.leaves,
+                   best.disabled, {**best.extra, "resume": json.dumps(meta)}, state.run,
+                   False, state.epoch)
+    save_weights(out / "checkpoint.safetensors", ckpt)
+
+
+def _current(modules, mlp) -> dict[str, np.ndarray]:
+    if mlp is not None:
+        return mlp_weights(mlp)
+    return {f"{k}.{a}": v for k, m in modules.items() for a, v in m.weights().items()}
+
+
+def _resume(out: Path, tree, config, rng) -> tuple[_State, dict, dict, Weights]:
+    """The state, current weights and Adam state of the checkpoint in ``out``."""
+    path = out / "checkpoint.safetensors"
+    if not path.is_file():
+        raise TreespecError(f"--resume: {path} does not exist; train without --resume")
+    ckpt = load_weights(path)
+    if ckpt.spec_key != weights_key(tree) or ckpt.mode != config.mode:
+        raise TreespecError(f"--resume: {path} is a {ckpt.mode} run of another spec; train "
+                            "without --resume, or give the spec and mode it was made with")
+    try:
+        meta = json.loads(ckpt.extra["resume"])
+        rng.bit_generator.state = meta["rng"]
+        state = _State(ckpt.run, int(meta["epoch"]), float(meta["best"]),
+                       int(meta["best_epoch"]), [tuple(h) for h in meta["history"]],
+                       list(meta["lrs"]))
+    except (KeyError, ValueError, TypeError):
+        raise TreespecError(f"--resume: {path} holds no resume state") from None
+    current = {k[len(RESUME) + 2:]: v for k, v in ckpt.arrays.items()
+               if k.startswith(RESUME + "w.")}
+    adam = {k[len(RESUME) + 5:]: v for k, v in ckpt.arrays.items()
+            if k.startswith(RESUME + "adam.")}
+    best = Weights({k: v for k, v in ckpt.arrays.items() if not k.startswith(RESUME)},
+                   ckpt.spec_key, ckpt.mode, ckpt.leaves, ckpt.disabled,
+                   {k: v for k, v in ckpt.extra.items() if k != "resume"}, ckpt.run)
+    return state, {**current, "~schedule": meta.get("schedule")}, adam, best
+
+
+def _restore_adam(opt, adam: dict[str, np.ndarray]) -> None:
+    sd = opt.state_dict()
+    state: dict = {}
+    for key, value in adam.items():
+        i, name = key.split(".", 1)
+        t = torch.as_tensor(value.copy())
+        state.setdefault(int(i), {})[name] = t.reshape(()) if name == "step" else t
+    for i, group in state.items():
+        ref = opt.param_groups[0]["params"][i]
+        for name in ("exp_avg", "exp_avg_sq"):
+            if name in group:
+                group[name] = group[name].reshape(ref.shape).to(ref.dtype)
+    sd["state"] = state
+    opt.load_state_dict(sd)
+
+
+def _clear_outputs(out: Path) -> list[str]:
+    """Remove a previous run's files, so none of them is taken for this run's."""
+    removed = []
+    for name in OUTPUTS:
+        if (out / name).exists():
+            (out / name).unlink()
+            removed.append(name)
+    return removed
+
+
+def _write_run(out: Path, run: str, tree, config, status: str, epoch: int) -> None:
+    info = {"run": run, "spec_key": weights_key(tree), "mode": config.mode, "status": status,
+            "epoch": epoch, "time": time.strftime("%Y-%m-%dT%H:%M:%S")}
+    tmp = out / ".run.json.part"
+    tmp.write_text(json.dumps(info, indent=2) + "\n")
+    os.replace(tmp, out / "run.json")
+
+
 def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | None = None,
-          data: TrainingData | None = None) -> TrainResult:
-    """Train ``tree``'s learned leaves (or the joint-space MLP) and write ``out``/weights."""
+          data: TrainingData | None = None, resume: bool = False) -> TrainResult:
+    """Train ``tree``'s learned leaves (or the joint-space MLP) and write ``out``/weights.
+
+    Every ``checkpoint_every`` epochs ``out/checkpoint.safetensors`` holds the best
+    weights so far (marked unfinished) and the state ``resume=True`` continues from.
+    Files are written under temporary names and renamed; a new run first removes the
+    files of an earlier one in ``out``. Ctrl-C writes a checkpoint, then stops.
+    """
     config = config or TrainConfig.from_spec(tree.source.spec)
     if config.mode not in MODES:
         raise TreespecError(f"unknown mode '{config.mode}'; known: {', '.join(MODES)}")
@@ -187,26 +298,76 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     if data is None:
         data = build_training_data(tree, load_spec_demos(tree, demos_path))
     data = data.to(device)
+    train_idx, val_idx = _split(len(data), config.validation, rng)  # before a resumed state
+    run = f"{time.strftime('%Y%m%dT%H%M%S')}-{uuid.uuid4().hex[:8]}"
+    state, best_state = _State(run), None
+    current: dict = {}
+    adam: dict[str, np.ndarray] = {}
+    if resume:
+        state, current, adam, best_state = _resume(out, tree, config, rng)
+        run = state.run
+    else:
+        _clear_outputs(out)
+    init = {k: {a[len(k) + 1:]: v for a, v in current.items() if a.startswith(k + ".")}
+            or tree.leaves[k].weights for k in names}
     modules = {k: LearnedLeafModule(tree.leaves[k].spec, tree.leaves[k].dim,
-                                    tree.leaves[k].weights).to(device) for k in names}
+                                    init[k]).to(device) for k in names}
     mlp = build_mlp(tree.robot.dof, config.hidden, config.seed).to(device) \
         if config.mode == "joint_space" else None
+    if mlp is not None and current:
+        _load_mlp(mlp, current)
     params = [p for m in (*modules.values(), *([mlp] if mlp else [])) for p in m.parameters()
               if p.requires_grad]
     opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
     schedule = _schedule(opt, config)
+    if adam:
+        _restore_adam(opt, adam)
+    if schedule is not None and current.get("~schedule"):
+        schedule.load_state_dict(current["~schedule"])
     objective = _objective(config, tree, modules, mlp)
     step_objective = _compiled(objective) if config.compile else objective
-    train_idx, val_idx = _split(len(data), config.validation, rng)
     val_data = data.subset(torch.as_tensor(val_idx if len(val_idx) else train_idx))
     with torch.no_grad():
         initial = float(objective(val_data))
-    history, best, best_epoch, lrs = [], np.inf, 0, []
-    best_state = _weights_file(tree, config, modules, mlp)
+    if best_state is None:
+        best_state = _weights_file(tree, config, modules, mlp, run)
+    _write_run(out, run, tree, config, "running", state.epoch)
+    try:
+        best_state = _epochs(config, data, val_data, train_idx, rng, opt, schedule, objective,
+                             step_objective, params, modules, mlp, tree, out, state,
+                             best_state)
+    except KeyboardInterrupt:
+        _checkpoint(out, best_state, state, rng, opt, schedule, modules, mlp)
+        _write_run(out, run, tree, config, "interrupted", state.epoch)
+        raise
+    best_state.complete, best_state.epoch = True, state.best_epoch
+    weights_path = save_weights(out / "weights.safetensors", best_state)
+    _write_curve(out, state.history, state.lrs, run)
+    if (out / "checkpoint.safetensors").exists():
+        (out / "checkpoint.safetensors").unlink()
+    _write_run(out, run, tree, config, "complete", state.epoch)
+    return TrainResult(config.mode, weights_path, state.history, state.best_epoch,
+                       time.perf_counter() - t_start, len(data), initial, state.lrs)
+
+
+def _load_mlp(mlp, arrays: dict[str, np.ndarray]) -> None:
+    linear = [m for m in mlp if hasattr(m, "weight")]
+    with torch.no_grad():
+        for i, m in enumerate(linear):
+            m.weight.copy_(torch.as_tensor(arrays[f"mlp.W{i}"]))
+            m.bias.copy_(torch.as_tensor(arrays[f"mlp.b{i}"]))
+
+
+def _epochs(config, data, val_data, train_idx, rng, opt, schedule, objective, step_objective,
+            params, modules, mlp, tree, out, state: _State, best_state: Weights) -> Weights:
+    """Run epochs ``state.epoch + 1 .. config.epochs`` (early stopping); the best weights."""
     with _progress(config.progress, config.epochs) as bar:
-        task = bar.add_task(config.mode, total=config.epochs, loss=float("nan"), val=float("nan"))
-        for epoch in range(1, config.epochs + 1):
-            lrs.append(float(opt.param_groups[0]["lr"]))
+        task = bar.add_task(config.mode, total=config.epochs, completed=state.epoch,
+                            loss=float("nan"), val=float("nan"))
+        for epoch in range(state.epoch + 1, config.epochs + 1):
+            if epoch - state.best_epoch > config.patience:
+                break
+            lr = float(opt.param_groups[0]["lr"])
             order = _epoch_order(rng, train_idx, config)
             total = 0.0
             for start in range(0, len(order), config.batch_size):
@@ -225,26 +386,25 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
                 schedule.step()
             with torch.no_grad():
                 val = float(objective(val_data))
-            history.append((epoch, total / len(order), val))
-            bar.update(task, advance=1, loss=history[-1][1], val=val)
-            if val < best:
-                best, best_epoch = val, epoch
-                best_state = _weights_file(tree, config, modules, mlp)
-                if epoch % config.checkpoint_every == 0:
-                    save_weights(out / "checkpoint.safetensors", best_state)
-            if epoch - best_epoch >= config.patience:
-                break
-    weights_path = save_weights(out / "weights.safetensors", best_state)
-    _write_curve(out, history, lrs)
-    return TrainResult(config.mode, weights_path, history, best_epoch,
-                       time.perf_counter() - t_start, len(data), initial, lrs)
+            state.history.append((epoch, total / len(order), val))
+            state.lrs.append(lr)
+            state.epoch = epoch
+            bar.update(task, advance=1, loss=state.history[-1][1], val=val)
+            if val < state.best:
+                state.best, state.best_epoch = val, epoch
+                best_state = _weights_file(tree, config, modules, mlp, state.run)
+            if epoch % config.checkpoint_every == 0:
+                _checkpoint(out, best_state, state, rng, opt, schedule, modules, mlp)
+    return best_state
 
 
-def _write_curve(out: Path, history, lrs) -> None:
-    with (out / "loss.csv").open("w", newline="") as fh:
+def _write_curve(out: Path, history, lrs, run: str) -> None:
+    tmp = out / ".loss.csv.part"
+    with tmp.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["epoch", "train", "validation", "lr"])
-        w.writerows((*h, lr) for h, lr in zip(history, lrs, strict=True))
+        w.writerow(["epoch", "train", "validation", "lr", "run"])
+        w.writerows((*h, lr, run) for h, lr in zip(history, lrs, strict=True))
+    os.replace(tmp, out / "loss.csv")
     try:
         import matplotlib
 
@@ -260,5 +420,7 @@ def _write_curve(out: Path, history, lrs) -> None:
     ax.set_ylabel("loss")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "loss.png", dpi=120)
+    fig.savefig(out / ".loss.png.part", dpi=120, format="png",
+                metadata={"Description": f"treespec training run {run}"})
+    os.replace(out / ".loss.png.part", out / "loss.png")
     plt.close(fig)

@@ -28,6 +28,7 @@ class LoadedSpec:
     source: SourceMap
     base_dir: Path
     sha256: str
+    text: str = ""  # the spec's text (a saved policy keeps it)
 
 
 def _pydantic_issues(exc: ValidationError, smap: SourceMap) -> list[Issue]:
@@ -69,8 +70,9 @@ def parse_spec(data: Any, smap: SourceMap, base_dir: Path, text: str = "") -> Lo
         spec = Spec.model_validate(data)
     except ValidationError as exc:
         raise SpecError(_pydantic_issues(exc, smap)) from None
-    digest = hashlib.sha256((text or json.dumps(data, sort_keys=True)).encode()).hexdigest()
-    return LoadedSpec(spec, smap, base_dir, digest)
+    text = text or json.dumps(data, sort_keys=True, indent=1)  # JSON is YAML too
+    digest = hashlib.sha256(text.encode()).hexdigest()
+    return LoadedSpec(spec, smap, base_dir, digest, text)
 
 
 def load_spec(path: str | Path) -> LoadedSpec:
