@@ -6,15 +6,19 @@ stderr and exits with status 2, without a traceback.
 
 from __future__ import annotations
 
+import math
 import sys
+import warnings
 from functools import wraps
 from pathlib import Path
 
 import click
 
-from .errors import TreespecError
+from .errors import TreespecError, TreespecWarning
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+MAX_STEPS = 1_000_000  # rollout steps (duration / dt): the trajectory is held in memory
 
 
 def reports_errors(fn):
@@ -29,10 +33,59 @@ def reports_errors(fn):
                 click.echo(f"{issue}", err=True)
             sys.exit(EXIT_USAGE)
         except OSError as exc:  # unwritable output directory, full disk, ...
-            click.echo(f"{exc.filename or ''}: {exc.strerror or exc}", err=True)
-            sys.exit(1)
+            where = f"{exc.filename}: " if exc.filename else ""
+            click.echo(f"{where}{exc.strerror or exc}; choose a folder you can write to "
+                       "(or free space)", err=True)
+            sys.exit(EXIT_USAGE)
 
     return wrapper
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    if issubclass(category, TreespecWarning):
+        click.echo(f"treespec: warning: {message}", err=True)
+    else:
+        _default_showwarning(message, category, filename, lineno, file, line)
+
+
+_default_showwarning = warnings.showwarning
+
+
+class Number(click.ParamType):
+    """A finite float (NaN and infinity refused) with an optional lower bound."""
+
+    name = "number"
+
+    def __init__(self, low: float | None = None, open_low: bool = True, integer: bool = False):
+        self.low, self.open_low, self.integer = low, open_low, integer
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            number = value
+        else:
+            try:
+                number = int(value) if self.integer else float(value)
+            except ValueError:
+                self.fail(f"{value!r} is not {'an integer' if self.integer else 'a number'}",
+                          param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        if self.low is not None and (number < self.low or (self.open_low and number == self.low)):
+            self.fail(f"{value!r} must be {'above' if self.open_low else 'at least'} "
+                      f"{self.low:g}", param, ctx)
+        return number
+
+
+POSITIVE = Number(0.0)
+
+
+def _steps(duration: float, dt: float) -> None:
+    if dt > duration:
+        raise click.BadParameter(f"the step {dt} s is longer than the duration {duration} s",
+                                 param_hint="'--dt'")
+    if duration / dt > MAX_STEPS:
+        raise click.BadParameter(f"{duration} s in steps of {dt} s is more than {MAX_STEPS} "
+                                 "steps", param_hint="'--dt'")
 
 
 spec_arg = click.argument("spec", type=click.Path(dir_okay=False, path_type=Path))
@@ -86,12 +139,14 @@ def info(spec: Path) -> None:
               help="casadi: serialized CasADi functions; c: C99 source, header and build files")
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="trained weights (treespec train) to bake into the policy")
+@click.option("--no-check-spec", "no_check", is_flag=True,
+              help="use weights trained for other learned leaves or another tree above them")
 @reports_errors
-def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None) -> None:
+def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_check: bool) -> None:
     """Compile SPEC and write the policy to OUT (with manifest.json)."""
     from .tree import load
 
-    policy = load(spec).compile(weights=weights, native=False)
+    policy = load(spec).compile(weights=weights, native=False, check_spec=not no_check)
     if target == "casadi":
         policy.save(out)
         click.echo(f"wrote {out}/ ({len(policy.functions)} CasADi functions, manifest.json)")
@@ -110,19 +165,20 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None) -> Non
                                            "joint_space"]), default=None)
 @click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
               required=True)
-@click.option("--epochs", type=int, default=None)
-@click.option("--batch-size", type=int, default=None)
-@click.option("--lr", type=float, default=None)
+@click.option("--epochs", type=Number(1, open_low=False, integer=True), default=None)
+@click.option("--batch-size", type=Number(1, open_low=False, integer=True), default=None)
+@click.option("--lr", type=POSITIVE, default=None)
 @click.option("--lr-schedule", type=click.Choice(["constant", "cosine"]), default=None)
-@click.option("--weight-decay", type=float, default=None)
-@click.option("--seed", type=int, default=None)
+@click.option("--weight-decay", type=Number(0.0, open_low=False), default=None)
+@click.option("--seed", type=Number(0, open_low=False, integer=True), default=None)
 @click.option("--single-link", default=None, help="the learned leaf of single_link mode")
 @click.option("--compile/--no-compile", "compile_", default=None,
               help="torch.compile the loss (default: the spec's train.compile)")
-@click.option("--device", default="cpu", show_default=True, help="cpu, or cuda when available")
+@click.option("--device", default="cpu", show_default=True, help="cpu, or cuda[:N] when available")
+@click.option("--resume", is_flag=True, help="continue the run whose checkpoint is in OUT")
 @reports_errors
 def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, batch_size, lr,
-          lr_schedule, weight_decay, seed, single_link, compile_, device) -> None:
+          lr_schedule, weight_decay, seed, single_link, compile_, device, resume) -> None:
     """Train SPEC's learned leaves on demonstrations; write OUT/weights.safetensors."""
     from .tree import load
 
@@ -138,7 +194,12 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
                      if tree.source.spec.train.demos else None)
     if path is None:
         raise TreespecError("no demonstrations: give --demos or set train.demos in the spec")
-    result = run_train(tree, path, out, config)
+    try:
+        result = run_train(tree, path, out, config, resume=resume)
+    except KeyboardInterrupt:
+        click.echo(f"interrupted: {out / 'checkpoint.safetensors'} holds the best weights so "
+                   "far, marked as an unfinished run; continue with --resume", err=True)
+        sys.exit(EXIT_INTERRUPTED)
     click.echo(f"{result.mode}: {len(result.history)} epochs on {result.states} states in "
                f"{result.seconds:.1f} s; loss {result.first_loss:.4g} -> best validation "
                f"{result.best_validation:.4g} (epoch {result.best_epoch})")
@@ -158,8 +219,9 @@ def _load_demos(tree, path: Path | None):
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None)
 @click.option("--q0", "q0", multiple=True, required=True,
               help="a start 'q1,q2,...' (repeatable), or a .npy/.csv file of starts")
-@click.option("--duration", default=5.0, show_default=True, help="seconds")
-@click.option("--dt", default=0.01, show_default=True, help="integration step (s)")
+@click.option("--duration", type=POSITIVE, default=5.0, show_default=True, help="seconds")
+@click.option("--dt", type=POSITIVE, default=0.01, show_default=True,
+              help="integration step (s)")
 @click.option("--method", type=click.Choice(["rk4", "euler"]), default="rk4", show_default=True)
 @click.option("--param", "params", multiple=True, help="NAME=V1,V2,... (repeatable)")
 @click.option("--demos", type=click.Path(path_type=Path), default=None,
@@ -167,14 +229,18 @@ def _load_demos(tree, path: Path | None):
 @click.option("--frame", default=None, help="end-effector frame (default: the attractor's)")
 @click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
               required=True)
+@click.option("--no-check-spec", "no_check", is_flag=True,
+              help="use weights trained for other learned leaves or another tree above them")
 @reports_errors
-def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, out) -> None:
+def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, out,
+                no_check) -> None:
     """Integrate qd = pi(q) from one or many starts; write trajectories and plots."""
     from .evaluate import parse_params, parse_starts, run_rollout
     from .tree import load
 
+    _steps(duration, dt)
     tree = load(spec)
-    policy = tree.compile(weights=weights)
+    policy = tree.compile(weights=weights, check_spec=not no_check)
     starts = parse_starts(list(q0), tree.robot.dof)
     summary = run_rollout(tree, policy, starts, duration, dt, method,
                           parse_params(list(params), tree.params), out, _load_demos(tree, demos),
@@ -189,19 +255,23 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
 @click.option("--demos", type=click.Path(path_type=Path), required=True)
 @click.option("--starts", "starts", multiple=True,
               help="novel starts for the success rate: 'q1,...' or a .npy/.csv file")
-@click.option("--duration", default=10.0, show_default=True)
-@click.option("--dt", default=0.01, show_default=True)
-@click.option("--tolerance", default=0.02, show_default=True, help="goal distance for success")
+@click.option("--duration", type=POSITIVE, default=10.0, show_default=True, help="seconds")
+@click.option("--dt", type=POSITIVE, default=0.01, show_default=True, help="step (s)")
+@click.option("--tolerance", type=POSITIVE, default=0.02, show_default=True,
+              help="goal distance for success (m)")
 @click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
               required=True)
+@click.option("--no-check-spec", "no_check", is_flag=True,
+              help="use weights trained for other learned leaves or another tree above them")
 @reports_errors
-def evaluate_cmd(spec, weights, demos, starts, duration, dt, tolerance, out) -> None:
+def evaluate_cmd(spec, weights, demos, starts, duration, dt, tolerance, out, no_check) -> None:
     """Position and orientation error against DEMOS; success rate from novel starts."""
     from .evaluate import parse_starts, run_evaluate
     from .tree import load
 
+    _steps(duration, dt)
     tree = load(spec)
-    policy = tree.compile(weights=weights)
+    policy = tree.compile(weights=weights, check_spec=not no_check)
     Q0 = parse_starts(list(starts), tree.robot.dof) if starts else None
     report = run_evaluate(tree, policy, _load_demos(tree, demos), Q0, duration, dt, tolerance,
                           out)
@@ -238,18 +308,21 @@ def graph(spec: Path, out: Path) -> None:
 @spec_arg
 @click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("out/demo"), show_default=True)
-@click.option("--duration", default=6.0, show_default=True, help="rollout length (s)")
-@click.option("--dt", default=0.01, show_default=True, help="RK4 step (s)")
+@click.option("--duration", type=POSITIVE, default=6.0, show_default=True,
+              help="rollout length (s)")
+@click.option("--dt", type=POSITIVE, default=0.01, show_default=True, help="RK4 step (s)")
 @reports_errors
 def demo(spec: Path, out: Path, duration: float, dt: float) -> None:
     """Compile SPEC, save it, and roll it out from the posture's rest (or q = 0)."""
     from .demo import run_demo
 
+    _steps(duration, dt)
     for line in run_demo(spec, out, duration, dt):
         click.echo(line)
 
 
 def main() -> None:
+    warnings.showwarning = _show_warning
     cli(prog_name="treespec")
 
 

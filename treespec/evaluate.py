@@ -38,10 +38,16 @@ def parse_starts(values: list[str], dof: int) -> np.ndarray:
             except ValueError:
                 raise TreespecError(f"--q0 {v!r}: expected {dof} comma-separated numbers or "
                                     "a .npy/.csv file") from None
-    Q = np.array(rows, dtype=float)
+    try:
+        Q = np.array(rows, dtype=float)
+    except ValueError:
+        raise TreespecError(f"--q0: each start needs {dof} joint values") from None
     if Q.ndim != 2 or Q.shape[1] != dof:
         raise TreespecError(f"--q0: each start needs {dof} joint values, found "
                             f"{Q.shape[-1] if Q.size else 0}")
+    if not np.isfinite(Q).all():
+        raise TreespecError(f"--q0: start {int(np.argmax(~np.isfinite(Q).all(1)))} holds NaN "
+                            "or infinity")
     return Q
 
 
@@ -56,6 +62,8 @@ def parse_params(values: list[str], layout) -> dict[str, list[float]]:
             out[name] = [float(x) for x in rest.split(",")]
         except ValueError:
             raise TreespecError(f"--param {v!r}: values must be numbers") from None
+        if not all(np.isfinite(out[name])):
+            raise TreespecError(f"--param {v!r}: values must be finite")
         if len(out[name]) != layout.items[name].size:
             raise TreespecError(f"--param {name}: expected {layout.items[name].size} values")
     return out

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -17,8 +18,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from pydantic import ValidationError
 
 from ..errors import TreespecError
+from ..spec.models import TrainSpec
 from ..weights import Weights, load_weights, save_weights, weights_key
 from .data import TrainingData, build_training_data
 from .demos import load_spec_demos
@@ -52,7 +55,18 @@ class TrainConfig:
 
     @classmethod
     def from_spec(cls, spec, **overrides) -> TrainConfig:
-        t = spec.train
+        """The spec's ``train:`` settings with ``overrides`` (None: keep), validated by the
+        same model as the spec, so a command-line value gets the spec's range checks."""
+        fields = {k: v for k, v in overrides.items()
+                  if v is not None and k in TrainSpec.model_fields}
+        try:
+            t = TrainSpec.model_validate({**spec.train.model_dump(), **fields})
+        except ValidationError as exc:
+            raise TreespecError("; ".join(f"--{str(e['loc'][0]).replace('_', '-')}: {e['msg']}"
+                                          for e in exc.errors(include_url=False))) from None
+        device = overrides.get("device") or "cpu"
+        if not re.fullmatch(r"cpu|cuda(:\d+)?", str(device)):
+            raise TreespecError(f"--device {device!r}: expected cpu, cuda or cuda:N")
         base = cls(mode=t.mode, epochs=t.epochs, batch_size=t.batch_size, lr=t.lr,
                    lr_schedule=t.lr_schedule, lr_final=t.lr_final, clip=t.clip,
                    weight_decay=t.weight_decay, compile=t.compile, validation=t.validation,
@@ -60,7 +74,7 @@ class TrainConfig:
                    seed=t.seed, lam=dict(t.weights), single_link=t.single_link,
                    hidden=list(t.hidden))
         for k, v in overrides.items():
-            if v is not None:
+            if v is not None and k not in fields:
                 setattr(base, k, v)
         return base
 
