@@ -23,7 +23,9 @@ class Posture(Leaf):
                 raise SpecError(ctx.issue("rest", f"a posture leaf on '{ctx.node}' needs a rest "
                                           "value (the default, mid-range, exists on 'root' only)"))
             lo, hi = ctx.robot.lower, ctx.robot.upper
-            raw = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0).tolist()
+            bounded = np.isfinite(lo) & np.isfinite(hi)
+            raw = np.where(bounded, 0.5 * (np.where(bounded, lo, 0.0) + np.where(bounded, hi, 0.0)),
+                           0.0).tolist()
         self.rest = ctx.value(raw, "rest", ctx.dim)
 
     def potential(self, z, P):

@@ -51,6 +51,12 @@ def _pydantic_issues(exc: ValidationError, smap: SourceMap) -> list[Issue]:
         elif "input" in err and not isinstance(err["input"], dict | list):
             msg = f"{msg}, found {err['input']!r}"
         issues.append(smap.issue(path, msg, at_key))
+    # a value that may be a number or a "$name" fails both ways; where the number branch
+    # names a deeper place (the list item that is NaN), its message is the one to show
+    deeper = [i.path for i in issues]
+    issues = [i for i in issues if not (i.message.startswith("Input should be a valid string")
+                                        and any(p.startswith(i.path) and p != i.path
+                                                for p in deeper))]
     # one issue per location and message, in file order
     unique = {(i.location.line, i.location.column, i.path, i.message): i for i in issues}
     return [unique[k] for k in sorted(unique)]
