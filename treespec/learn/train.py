@@ -216,7 +216,8 @@ def _checkpoint(out: Path, best: Weights, state: _State, rng, opt, schedule, mod
                                                              ).astype(np.float64)
     meta = {"epoch": state.epoch, "best": state.best, "best_epoch": state.best_epoch,
             "history": state.history, "lrs": state.lrs, "rng": rng.bit_generator.state,
-            "schedule": schedule.state_dict() if schedule is not None else None}
+            "schedule": schedule.state_dict() if schedule is not None else None,
+            "lr": [g["lr"] for g in opt.param_groups]}
     ckpt = Weights({**best.arrays, **current}, best.spec_key, best.mode, best.leaves,
                    best.disabled, {**best.extra, "resume": json.dumps(meta)}, state.run,
                    False, state.epoch)
@@ -253,7 +254,8 @@ def _resume(out: Path, tree, config, rng) -> tuple[_State, dict, dict, Weights]:
     best = Weights({k: v for k, v in ckpt.arrays.items() if not k.startswith(RESUME)},
                    ckpt.spec_key, ckpt.mode, ckpt.leaves, ckpt.disabled,
                    {k: v for k, v in ckpt.extra.items() if k != "resume"}, ckpt.run)
-    return state, {**current, "~schedule": meta.get("schedule")}, adam, best
+    return state, {**current, "~schedule": meta.get("schedule"), "~lr": meta.get("lr")}, adam, \
+        best
 
 
 def _restore_adam(opt, adam: dict[str, np.ndarray]) -> None:
@@ -262,7 +264,9 @@ def _restore_adam(opt, adam: dict[str, np.ndarray]) -> None:
     for key, value in adam.items():
         i, name = key.split(".", 1)
         t = torch.as_tensor(value.copy())
-        state.setdefault(int(i), {})[name] = t.reshape(()) if name == "step" else t
+        # Adam keeps its step count as a scalar tensor of the default dtype (float32)
+        state.setdefault(int(i), {})[name] = t.reshape(()).to(torch.get_default_dtype()) \
+            if name == "step" else t
     for i, group in state.items():
         ref = opt.param_groups[0]["params"][i]
         for name in ("exp_avg", "exp_avg_sq"):
@@ -336,6 +340,8 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     schedule = _schedule(opt, config)
     if adam:
         _restore_adam(opt, adam)
+    for group, lr in zip(opt.param_groups, current.get("~lr") or [], strict=False):
+        group["lr"] = lr
     if schedule is not None and current.get("~schedule"):
         schedule.load_state_dict(current["~schedule"])
     objective = _objective(config, tree, modules, mlp)
