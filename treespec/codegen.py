@@ -90,7 +90,19 @@ def _mark_parameters_used(src: str) -> str:
     return "\n".join(out) + "\n"
 
 
+def _check_macro_names(policy) -> None:
+    """Joints whose C names coincide (``a-b`` and ``a_b``) would define one macro twice."""
+    seen: dict[str, str] = {}
+    for j in policy.joint_names:
+        key = _c_name(j).upper()
+        if key in seen:
+            raise ExportError(f"joints '{seen[key]}' and '{j}' get the same C name "
+                              f"{policy.name.upper()}_Q_{key}; rename one in the URDF")
+        seen[key] = j
+
+
 def _header_layout(name: str, policy, sizes: dict) -> dict[str, str]:
+    _check_macro_names(policy)
     N = name.upper()
     joints = "\n".join(f" *   q[{i}]  {j}" for i, j in enumerate(policy.joint_names))
     joint_macros = "\n".join(f"#define {N}_Q_{_c_name(j).upper()} {i}"
@@ -146,7 +158,7 @@ def generate_c(policy) -> dict[str, str]:
     return {
         f"{name}.h": _fill("policy.h.in", values),
         f"{name}.c": src + _fill("policy.c.in", values),
-        "example_main.c": _fill("example_main.c.in", values),
+        "example_main.c": FAST_MATH_GUARD + _fill("example_main.c.in", values),
         "Makefile": _fill("Makefile.in", values),
         "CMakeLists.txt": _fill("CMakeLists.txt.in", values),
         "manifest.json": json.dumps(manifest, indent=2) + "\n",

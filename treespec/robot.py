@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import RobotError, SpecError, did_you_mean
-from .spec.models import PointRobotSpec, UrdfRobotSpec
+from .spec.models import MAX_DOF, PointRobotSpec, UrdfRobotSpec
 from .spec.source import SourceMap
 
 # example-robot-data names -> URDF paths below its robots/ folder
@@ -450,6 +450,10 @@ def _check_joint_names(active, locked, movable, smap: SourceMap) -> None:
                                      f"joint '{n}' is both active and locked"))
     if not active and not issues:
         issues.append(smap.issue(("robot",), "no active joints"))
+    if len(active) > MAX_DOF:
+        issues.append(smap.issue(("robot",), f"{len(active)} active joints; treespec compiles "
+                                 f"policies of up to {MAX_DOF} (lock the others, or list "
+                                 "'joints')"))
     if issues:
         raise SpecError(issues)
 

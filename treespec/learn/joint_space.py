@@ -10,6 +10,7 @@ import json
 
 import numpy as np
 
+from ..errors import WeightsError
 from ..weights import Weights, load_weights
 
 
@@ -41,8 +42,18 @@ class JointSpacePolicy:
 
     def __init__(self, weights: Weights):
         n = len([k for k in weights.arrays if k.startswith("mlp.W")])
-        self.layers = [(weights.arrays[f"mlp.W{i}"], weights.arrays[f"mlp.b{i}"])
-                       for i in range(n)]
+        try:
+            self.layers = [(weights.arrays[f"mlp.W{i}"], weights.arrays[f"mlp.b{i}"])
+                           for i in range(n)]
+        except KeyError as exc:
+            raise WeightsError(f"joint_space weights lack the array {exc.args[0]}") from None
+        width = [W.shape[1] if W.ndim == 2 else -1 for W, _ in self.layers]
+        ok = n > 0 and all(W.ndim == 2 and b.shape == (W.shape[0],) for W, b in self.layers) \
+            and all(self.layers[i][0].shape[0] == width[i + 1] for i in range(n - 1)) \
+            and self.layers[-1][0].shape[0] == width[0]
+        if not ok:
+            raise WeightsError("joint_space weights: the layers' shapes do not chain from "
+                               "dof to dof")
         self.joint_names = json.loads(weights.extra.get("joint_names", "[]"))
         self.dof = self.layers[0][0].shape[1]
 
