@@ -355,6 +355,8 @@ CLI = {  # name: (arguments after the command, message)
                           "NaN or infinity"),
     "rollout_short_start": (["rollout", "{planar}", "--q0", "0,0", "-o", "r"],
                             "needs 3 joint values"),
+    "rollout_bad_starts_file": (["rollout", "{planar}", "--q0", "afile.csv", "-o", "r"],
+                                "not a table of starts"),
     "rollout_nan_param": (["rollout", "{planar}", "--q0", "0,0,0", "--param", "goal=nan,0,0",
                            "-o", "r"], "must be finite"),
     "evaluate_tolerance": (["evaluate", "{planar}", "--demos", "d.npz", "--tolerance", "-1",
@@ -387,8 +389,51 @@ def test_hostile_command_line_is_refused(case, trained, tmp_path):
     shutil.copy(ROOT / "examples" / "planar3.urdf", tmp_path / "planar3.urdf")
     shutil.copy(trained / "demos.npz", tmp_path / "d.npz")
     (tmp_path / "afile").write_text("")
+    (tmp_path / "afile.csv").write_text("1,2,x\n")
     names = {"planar": "planar.yaml", "learn": str(trained / "learn.yaml")}
     proc = cli([a.format(**names) for a in args], tmp_path)
+    assert_refused(proc, message)
+
+
+def _npz(path: Path, **arrays) -> None:
+    np.savez(path, **arrays)
+
+
+DEMOS = {  # name: (writer of demos.npz, message)
+    "not_a_zip": (lambda p: p.write_bytes(b"PK\x03\x04 not really"), "cannot read"),
+    "truncated": (lambda p: p.write_bytes((p.parent / "good.npz").read_bytes()[:300]),
+                  "cannot read"),
+    "pickled": (lambda p: _npz(p, joint_names=np.array(["q0", "q1"]),
+                               demo0_t=np.array([0.0, 1.0]),
+                               demo0_q=np.array([[0, 0], [None, 1]], dtype=object)),
+                "object arrays are refused"),
+    "text_q": (lambda p: _npz(p, joint_names=np.array(["q0", "q1"]), demo0_t=np.arange(3.0),
+                              demo0_q=np.array([["a", "b"]] * 3)), "cannot read"),
+    "nan_q": (lambda p: _npz(p, joint_names=np.array(["q0", "q1"]), demo0_t=np.arange(3.0),
+                             demo0_q=np.full((3, 2), np.nan)), "not finite"),
+    "qd_shape": (lambda p: _npz(p, joint_names=np.array(["q0", "q1"]), demo0_t=np.arange(3.0),
+                                demo0_q=np.zeros((3, 2)), demo0_qd=np.zeros(3)),
+                 "qd has shape (3,)"),
+    "odd_key": (lambda p: _npz(p, joint_names=np.array(["q0", "q1"]), demoX_t=np.arange(3.0),
+                               demoX_q=np.zeros((3, 2)) + np.arange(3.0)[:, None]), None),
+    "time_back": (lambda p: _npz(p, joint_names=np.array(["q0", "q1"]),
+                                 demo0_t=np.array([0.0, 2.0, 1.0]), demo0_q=np.zeros((3, 2))),
+                  "not strictly increasing"),
+    "single_array": (lambda p: np.save(p.with_suffix(".npy"), np.zeros(3)) or
+                     p.with_suffix(".npy").rename(p), "single array"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DEMOS))
+def test_hostile_demonstrations_are_refused(case, trained, tmp_path):
+    write, message = DEMOS[case]
+    shutil.copy(trained / "demos.npz", tmp_path / "good.npz")
+    write(tmp_path / "bad.npz")
+    proc = cli(["train", str(trained / "learn.yaml"), "--demos", "bad.npz", "--epochs", "1",
+                "-o", "t"], tmp_path)
+    if message is None:  # a well-formed if oddly named demonstration trains
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        return
     assert_refused(proc, message)
 
 

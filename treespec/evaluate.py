@@ -29,9 +29,12 @@ def parse_starts(values: list[str], dof: int) -> np.ndarray:
     for v in values:
         path = Path(v)
         if path.suffix in (".npy", ".csv") and path.is_file():
-            arr = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, delimiter=",",
-                                                                         ndmin=2)
-            rows.extend(np.atleast_2d(arr))
+            try:
+                arr = np.load(path, allow_pickle=False) if path.suffix == ".npy" else \
+                    np.loadtxt(path, delimiter=",", ndmin=2)
+                rows.extend(np.atleast_2d(np.asarray(arr, dtype=float)))
+            except (ValueError, TypeError, OSError, EOFError) as exc:
+                raise TreespecError(f"{path}: not a table of starts ({exc})") from None
         else:
             try:
                 rows.append(np.array([float(x) for x in v.split(",")]))

@@ -16,6 +16,7 @@ columns of locked joints are ignored.
 from __future__ import annotations
 
 import csv
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -110,11 +111,13 @@ def load_demos(path: str | Path, robot, locked=(), window: int = 9, order: int =
     for name, joints, t, q, qd in raw:
         cols = _check(name, t, q, joints, robot, set(locked))
         q = q[:, cols]
+        if qd is not None and qd.shape != (t.shape[0], len(joints)):
+            raise DemoError(f"{name}: qd has shape {qd.shape}, q {(t.shape[0], len(joints))}")
         if qd is None:
             qd = savgol_velocity(t, q, window, order, name)
         else:
-            if qd.shape[0] != q.shape[0] or not np.all(np.isfinite(qd)):
-                raise DemoError(f"{name}: qd must be finite and have one row per sample")
+            if qd.shape != (q.shape[0], len(joints)) or not np.all(np.isfinite(qd)):
+                raise DemoError(f"{name}: qd must be finite, of the same shape as q")
             qd = qd[:, cols]
         demos.append(Demo(name, t, q, qd))
     if not demos:
@@ -123,14 +126,24 @@ def load_demos(path: str | Path, robot, locked=(), window: int = 9, order: int =
 
 
 def _read_npz(path: Path):
+    """Every array of the file, read without pickle; any damage is a DemoError."""
     try:
-        data = np.load(path, allow_pickle=False)
-    except ValueError as exc:
-        raise DemoError(f"{path}: cannot read ({exc}); object arrays are refused") from None
+        return _npz_demos(path, np.load(path, allow_pickle=False))
+    except DemoError:
+        raise
+    except (ValueError, TypeError, KeyError, OSError, EOFError, zipfile.BadZipFile) as exc:
+        raise DemoError(f"{path}: cannot read ({exc}); an .npz of numeric arrays (object "
+                        "arrays are refused)") from None
+
+
+def _npz_demos(path: Path, data):
+    if not hasattr(data, "files"):
+        raise DemoError(f"{path}: a single array, not an .npz archive of demonstrations")
     if "joint_names" not in data:
         raise DemoError(f"{path}: missing 'joint_names'")
     joints = [str(j) for j in data["joint_names"]]
-    ids = sorted({k[4:].split("_")[0] for k in data.files if k.startswith("demo")}, key=int)
+    ids = sorted({k[4:].split("_")[0] for k in data.files if k.startswith("demo")},
+                 key=lambda i: (not i.isdigit(), int(i) if i.isdigit() else 0, i))
     out = []
     for i in ids:
         if f"demo{i}_q" not in data or f"demo{i}_t" not in data:
