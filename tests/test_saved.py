@@ -1,0 +1,76 @@
+"""Saved policies: a folder of data that rebuilds the same policy anywhere."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+from conftest import tree_from_text
+
+import treespec
+from treespec.learn.demos import save_demos_npz
+from treespec.learn.train import TrainConfig, train
+from treespec.weights import load_weights
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEC = """treespec: 1
+name: saved_learned
+robot: {dof: 2}
+parameters: {goal: [0.0, 0.0]}
+nodes:
+  x: {parent: root, map: {type: joints, joints: [q0]}}
+leaves:
+  flow: {node: root, type: learned, goal: $goal, layers: 2, features: 12, hidden: [8]}
+  other: {node: x, type: learned, goal: [0.0], layers: 2, features: 6, hidden: [4]}
+  limits: {node: root, type: posture, metric: 0.01}
+"""
+
+
+def test_a_moved_saved_policy_rebuilds_the_same_policy(tmp_path, rng):
+    """The planar example names its URDF by a relative path: the folder keeps a copy, so it
+    loads from anywhere, and gives the compiled policy's answers bit for bit."""
+    policy = treespec.load(ROOT / "examples" / "planar_reach.yaml").compile()
+    policy.save(tmp_path / "a")
+    shutil.move(tmp_path / "a", tmp_path / "elsewhere")
+    loaded = treespec.load_policy(tmp_path / "elsewhere")
+    names = sorted(p.name for p in (tmp_path / "elsewhere").iterdir())
+    assert {"spec.yaml", "robot.urdf", "manifest.json", "policy.casadi"} <= set(names)
+    manifest = json.loads((tmp_path / "elsewhere" / "manifest.json").read_text())
+    assert set(manifest["files"]) == set(names) - {"manifest.json"}
+    Q = rng.uniform(-1, 1, (50, 3))
+    assert np.array_equal(policy.batch(Q), loaded.batch(Q))
+    assert np.array_equal(policy(Q[0], goal=[0.3, 0.3, 0]), loaded(Q[0], goal=[0.3, 0.3, 0]))
+
+
+def test_a_learned_policy_keeps_its_weights_and_its_disabled_leaves(tmp_path, rng):
+    (tmp_path / "s.yaml").write_text(SPEC)
+    t = np.linspace(0, 2, 40)
+    demos = [(t, np.stack([np.exp(-t) * a, np.exp(-t) * b], 1)) for a, b in
+             ((0.5, 0.2), (-0.4, 0.3))]
+    save_demos_npz(tmp_path / "d.npz", ["q0", "q1"], demos)
+    tree = treespec.load(tmp_path / "s.yaml")
+    config = TrainConfig.from_spec(tree.source.spec, epochs=3, mode="single_link",
+                                   single_link="flow")
+    config.progress = False
+    result = train(tree, tmp_path / "d.npz", tmp_path / "out", config)
+    policy = tree.compile(weights=result.weights)
+    assert "leaf_other" not in policy.functions
+    policy.save(tmp_path / "p")
+    saved = load_weights(tmp_path / "p" / "weights.safetensors")
+    assert saved.disabled == ["other"] and saved.complete
+    loaded = treespec.load_policy(tmp_path / "p")
+    assert "leaf_other" not in loaded.functions
+    Q = rng.uniform(-0.5, 0.5, (30, 2))
+    assert np.array_equal(policy.batch(Q), loaded.batch(Q))
+    assert np.array_equal(policy(Q[0], goal=[0.1, 0.0]), loaded(Q[0], goal=[0.1, 0.0]))
+
+
+def test_untrained_learned_leaves_are_saved_as_they_are(tmp_path):
+    tree = tree_from_text(SPEC)
+    policy = tree.compile(native=False)
+    policy.save(tmp_path / "p")
+    loaded = treespec.load_policy(tmp_path / "p", native=False)
+    q = np.array([0.2, -0.1])
+    assert np.array_equal(policy(q), loaded(q))
