@@ -355,6 +355,8 @@ CLI = {  # name: (arguments after the command, message)
                           "NaN or infinity"),
     "rollout_short_start": (["rollout", "{planar}", "--q0", "0,0", "-o", "r"],
                             "needs 3 joint values"),
+    "rollout_frame": (["rollout", "{planar}", "--q0", "0,0,0", "--frame", "tipp", "-o", "r"],
+                      "did you mean 'tip'?"),
     "rollout_bad_starts_file": (["rollout", "{planar}", "--q0", "afile.csv", "-o", "r"],
                                 "not a table of starts"),
     "rollout_nan_param": (["rollout", "{planar}", "--q0", "0,0,0", "--param", "goal=nan,0,0",

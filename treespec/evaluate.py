@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import TreespecError
+from .errors import TreespecError, did_you_mean
 from .rollout import rollout
 
 
@@ -84,6 +84,9 @@ def run_rollout(tree, policy, starts, duration, dt, method, params, out: Path,
     files = []
     if tree.robot.model is not None:
         frame = frame or default_frame(tree)
+        if frame not in tree.robot.frame_names:
+            raise TreespecError(f"--frame: unknown frame '{frame}'"
+                                + did_you_mean(frame, tree.robot.frame_names))
         P, quats = frame_poses(tree.robot, frame, traj)
         arrays.update(position=P, quaternion=quats, frame=np.array(frame))
         demo_paths = [frame_poses(tree.robot, frame, d.q)[0] for d in demos or []]
