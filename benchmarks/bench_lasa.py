@@ -173,7 +173,9 @@ def figure(results, path: Path) -> Path:
     for k, r in enumerate(shapes):
         ax = axes[k // cols][k % cols]
         shape, policy = load_shape(r["shape"]), r["_policy"]
-        V = policy.batch(np.stack([GX.ravel(), GY.ravel()], 1))
+        V, status = policy.batch_status(np.stack([GX.ravel(), GY.ravel()], 1))
+        if status is not None:  # a grid point where the policy is not finite: no arrow
+            V[status != 0] = np.nan
         ax.streamplot(GX, GY, V[:, 0].reshape(GX.shape), V[:, 1].reshape(GX.shape),
                       color="#cccccc", density=0.7, linewidth=0.6, arrowsize=0.5)
         for i, x in enumerate(shape.x):

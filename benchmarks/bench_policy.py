@@ -84,7 +84,9 @@ def main() -> None:
     f = policy.functions["policy"]
     P = tree.params.defaults
     native = policy._native
-    raw = (native._one, native._ptrs)
+    b = native.buffers()
+    b.q[:] = q
+    raw = (native._one, (b.pq, native.defaults_ptr, b.pout))
     n = 100_000
     t_policy = timeit(lambda: policy(q), n)
     t_param = timeit(lambda: policy(q, target=[0.4, 0.2, 0.3]), n // 10)
