@@ -98,7 +98,7 @@ def draw_tree(tree, path: str | Path) -> Path:
 def plot_paths(positions: np.ndarray, path: str | Path, demos: list[np.ndarray] | None = None,
                scene=None, title: str = "") -> Path:
     """End-effector paths in 3-D: rollouts (T, N, 3) solid with their starts marked,
-    demonstrations (each (T, 3)) dashed, scene objects' centres as crosses."""
+    demonstrations (each (T, 3)) dashed, scene objects' centres (name -> (3,)) as crosses."""
     plt = _pyplot()
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
@@ -108,9 +108,9 @@ def plot_paths(positions: np.ndarray, path: str | Path, demos: list[np.ndarray] 
         p = positions[:, i]
         ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.5)
         ax.scatter(*p[0], marker="o", s=25, color="black")
-    for name, obj in (scene or {}).items():
-        ax.scatter(*obj.position, marker="x", s=40, color="red")
-        ax.text(*obj.position, name, fontsize=7)
+    for name, centre in (scene or {}).items():
+        ax.scatter(*centre, marker="x", s=40, color="red")
+        ax.text(*centre, name, fontsize=7)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")

@@ -32,6 +32,8 @@ def _shape(obj):
         return coal.Box(*obj.size)
     if obj.type == "sphere":
         return coal.Sphere(obj.radius)
+    if obj.type == "capsule":
+        return coal.Capsule(obj.radius, obj.length)
     return coal.Cylinder(obj.radius, obj.length)
 
 
@@ -59,10 +61,10 @@ class CollisionChecker:
         n_robot = geom.ngeoms
         fixed = {i for i in range(n_robot) if geom.geometryObjects[i].parentJoint == 0}
         names = []
-        for name, obj in tree.source.spec.scene.items():
-            rpy = getattr(obj, "rpy", [0.0, 0.0, 0.0])
+        for name, obj in tree.scene.items():  # at the parameters' defaults
+            position, rpy = obj.pose(tree.params.defaults)
             gid = geom.addGeometryObject(pin.GeometryObject(
-                name, 0, 0, _placement(obj.position, rpy), _shape(obj)))
+                name, 0, 0, _placement(position, rpy), _shape(obj.spec)))
             names.append(name)
             for i in range(n_robot):
                 if i not in fixed:

@@ -12,7 +12,9 @@ import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from .collision import CollisionGroup, expand_collisions
 from .errors import SpecError, TreespecError, TreespecWarning, did_you_mean
+from .geometry.objects import SceneObject, build_scene
 from .leaves import LEAVES, Leaf, LeafContext
 from .maps import MAPS, EdgeMap, MapContext
 from .maps.expression import RESERVED
@@ -57,6 +59,8 @@ class Tree:
     nodes: dict[str, Node]
     leaves: dict[str, Leaf]
     source: LoadedSpec
+    scene: dict[str, SceneObject] = field(default_factory=dict)
+    groups: dict[str, CollisionGroup] = field(default_factory=dict)  # collision leaves
 
     def task_nodes(self) -> list[Node]:
         """Every node but the root, parents before children."""
@@ -89,7 +93,7 @@ class Tree:
     def copy(self) -> Tree:
         """A copy whose leaves and node lists can change without touching this tree."""
         nodes = {n: replace(node, children=list(node.children), leaves=list(node.leaves))
-                 for n, node in self.nodes.items()}
+                 for n, node in self.nodes.items()}  # scene and groups are read-only
         return replace(self, nodes=nodes, leaves={k: copy.copy(v) for k, v in self.leaves.items()})
 
     def summary(self) -> str:
@@ -99,11 +103,20 @@ class Tree:
                                                self.params.items.values()) or "none"),
                  f"  root regularization: {self.regularization}",
                  f"  nodes ({len(self.nodes) - 1}):"]
+        hidden = {n for g in self.groups.values() for n in g.nodes}
         for node in self.task_nodes():
-            lines.append(f"    {node.name} [{node.dim}] <- {node.parent}: {node.edge.describe()}")
+            if node.name not in hidden:
+                lines.append(f"    {node.name} [{node.dim}] <- {node.parent}: "
+                             f"{node.edge.describe()}")
+        hidden_leaves = {n for g in self.groups.values() for n in g.leaves}
         lines.append(f"  leaves ({len(self.leaves)}):")
         for name, leaf in self.leaves.items():
-            lines.append(f"    {name}: {leaf.describe()} on {leaf.node}")
+            if name not in hidden_leaves:
+                lines.append(f"    {name}: {leaf.describe()} on {leaf.node}")
+        for name, g in self.groups.items():
+            lines.append(f"    {name}: {g.describe()} ({len(g.nodes)} nodes)")
+            lines.append("      bodies: " + ", ".join(f"{b} {n}" for b, n in g.bodies.items()))
+            lines.append("      objects: " + ", ".join(g.obstacles))
         return "\n".join(lines)
 
 
@@ -129,11 +142,11 @@ def _check_names(spec, smap) -> None:
         raise SpecError(issues)
 
 
-def _order(spec, smap) -> list[str]:
+def _order(spec_nodes: dict, smap) -> list[str]:
     """Node names in topological order; raise on unknown parents and cycles."""
-    known = ["root", *spec.nodes]
+    known = ["root", *spec_nodes]
     issues = []
-    for name, node in spec.nodes.items():
+    for name, node in spec_nodes.items():
         if node.parent not in known or node.parent == name:
             why = "a node cannot be its own parent" if node.parent == name else \
                 f"unknown node '{node.parent}'" + did_you_mean(node.parent, known)
@@ -141,10 +154,10 @@ def _order(spec, smap) -> list[str]:
     if issues:
         raise SpecError(issues)
     depth: dict[str, int] = {"root": 0}
-    for name in spec.nodes:
+    for name in spec_nodes:
         chain = [name]
         while chain[-1] not in depth:
-            parent = spec.nodes[chain[-1]].parent
+            parent = spec_nodes[chain[-1]].parent
             if parent in chain:
                 cycle = " -> ".join([*chain[chain.index(parent):], parent])
                 raise SpecError(smap.issue(("nodes", name, "parent"), f"the parents form a "
@@ -152,7 +165,7 @@ def _order(spec, smap) -> list[str]:
             chain.append(parent)
         for i, n in enumerate(reversed(chain[:-1])):
             depth[n] = depth[chain[-1]] + i + 1
-    return sorted(spec.nodes, key=lambda n: depth[n])
+    return sorted(spec_nodes, key=lambda n: depth[n])
 
 
 def build_tree(loaded: LoadedSpec, urdf: Path | None = None) -> Tree:
@@ -164,17 +177,20 @@ def build_tree(loaded: LoadedSpec, urdf: Path | None = None) -> Tree:
     _check_names(spec, smap)
     robot = build_robot(spec.robot, loaded.base_dir, smap, urdf)
     params = Params(spec.parameters)
+    scene = build_scene(spec.scene, params, smap)
+    spec_nodes, spec_leaves, groups = expand_collisions(spec, smap, robot.frame_names)
     nodes = {"root": Node("root", robot.dof)}
-    for name in _order(spec, smap):
-        nspec = spec.nodes[name]
+    for name in _order(spec_nodes, smap):
+        nspec = spec_nodes[name]
         parent = nodes[nspec.parent]
-        ctx = MapContext(robot, params, smap, ("nodes", name, "map"), parent.name, parent.dim)
+        ctx = MapContext(robot, params, smap, ("nodes", name, "map"), parent.name, parent.dim,
+                         scene)
         edge = MAPS[nspec.map.type](nspec.map, ctx)
         nodes[name] = Node(name, edge.out_dim, parent.name, edge)
         parent.children.append(name)
     leaves: dict[str, Leaf] = {}
     issues = []
-    for name, lspec in spec.leaves.items():
+    for name, lspec in spec_leaves.items():
         if lspec.node not in nodes:
             issues.append(smap.issue(("leaves", name, "node"), f"unknown node '{lspec.node}'"
                                      + did_you_mean(lspec.node, nodes)))
@@ -189,7 +205,8 @@ def build_tree(loaded: LoadedSpec, urdf: Path | None = None) -> Tree:
         nodes[lspec.node].leaves.append(name)
     if issues:
         raise SpecError(issues)
-    return Tree(spec.name, robot, params, spec.root.regularization, nodes, leaves, loaded)
+    return Tree(spec.name, robot, params, spec.root.regularization, nodes, leaves, loaded, scene,
+                groups)
 
 
 def load(path: str | Path) -> Tree:

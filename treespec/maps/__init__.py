@@ -9,6 +9,7 @@ from .frame_axis import FrameAxis
 from .frame_point import FramePoint
 from .frame_rotation import FrameRotation
 from .joints import JointsSelect
+from .object_distance import ObjectDistance
 from .plane_distance import PlaneDistance
 from .sphere_distance import SphereDistance
 
@@ -18,6 +19,7 @@ MAPS: dict[str, type[EdgeMap]] = {
     "frame_rotation": FrameRotation,
     "sphere_distance": SphereDistance,
     "plane_distance": PlaneDistance,
+    "object_distance": ObjectDistance,
     "joints": JointsSelect,
     "affine": Affine,
     "expression": Expression,

@@ -9,7 +9,7 @@ use the robot's kinematics and give their value and Jacobian directly.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import casadi as ca
@@ -29,6 +29,7 @@ class MapContext:
     path: PathKey  # the path of the map in the spec, e.g. ('nodes', 'hand', 'map')
     parent: str
     in_dim: int
+    scene: dict = field(default_factory=dict)  # name -> geometry.objects.SceneObject
 
     def value(self, raw, key: str, size: int | None = None) -> Value:
         return resolve_value(raw, self.params, self.smap, (*self.path, key), size, key)

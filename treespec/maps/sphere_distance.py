@@ -1,12 +1,13 @@
 """``sphere_distance``: distance from the parent's point x to a sphere's surface.
 
-z = ||x - c|| - r (R^1); c and r may be runtime parameters.
+z = ||x - c|| - r (R^1); c and r may be runtime parameters. The norm is
+:func:`treespec.geometry.distance.safe_norm`, whose gradient is finite (zero)
+at the centre, where ||x - c|| has none.
 """
 
 from __future__ import annotations
 
-import casadi as ca
-
+from ..geometry.distance import safe_norm
 from .base import EdgeMap, MapContext
 
 
@@ -19,4 +20,4 @@ class SphereDistance(EdgeMap):
         return 1
 
     def expression(self, x, P):
-        return ca.norm_2(x - self.center.sx(P)) - self.radius.sx(P)
+        return safe_norm(x - self.center.sx(P)) - self.radius.sx(P)

@@ -125,6 +125,16 @@ class PlaneDistanceMap(Model):
     offset: ScalarOrRef = 0.0
 
 
+class ObjectDistanceMap(Model):
+    """Signed distance (m, negative inside) from the parent's point to a scene object's
+    surface, less ``radius`` (a robot body's sphere around the point)."""
+
+    type: Literal["object_distance"]
+    object: str = Field(description="a name in the spec's scene")
+    radius: Annotated[float, Field(ge=0)] = Field(0.0, description="subtracted from the "
+                                                  "distance (m): the sphere's radius")
+
+
 class JointsMap(Model):
     """A subset of the parent's coordinates, by joint name (from root) or index."""
 
@@ -149,7 +159,7 @@ class ExpressionMap(Model):
 
 MapSpec = Annotated[
     FramePointMap | FrameAxisMap | FrameRotationMap | SphereDistanceMap | PlaneDistanceMap
-    | JointsMap | AffineMap | ExpressionMap,
+    | ObjectDistanceMap | JointsMap | AffineMap | ExpressionMap,
     Field(discriminator="type"),
 ]
 
@@ -240,8 +250,24 @@ class LearnedLeaf(Model):
     seed: Annotated[int, Field(ge=0)] = 0
 
 
+class CollisionLeaf(Model):
+    """Keep robot bodies off scene objects: expands into one distance node and one
+    obstacle barrier per (body sphere, object) pair (see docs/spec.md#collision)."""
+
+    type: Literal["collision"]
+    node: Literal["root"] = "root"
+    bodies: Literal["all"] | Annotated[list[str], Field(min_length=1)] = Field(
+        "all", description="names in the spec's bodies, or all")
+    obstacles: Literal["all"] | Annotated[list[str], Field(min_length=1)] = Field(
+        "all", description="names in the spec's scene, or all")
+    gain: Positive = Field(1.0e-3, description="the barrier's gain (m^2/s)")
+    cutoff: Positive = Field(0.1, description="distance (m) beyond which a pair is ignored")
+    metric: Positive = 10.0
+
+
 LeafSpec = Annotated[
-    AttractorLeaf | ObstacleLeaf | JointLimitsLeaf | PostureLeaf | RegularizerLeaf | LearnedLeaf,
+    AttractorLeaf | ObstacleLeaf | JointLimitsLeaf | PostureLeaf | RegularizerLeaf | LearnedLeaf
+    | CollisionLeaf,
     Field(discriminator="type"),
 ]
 
@@ -281,32 +307,62 @@ class TrainSpec(Model):
 
 
 # -------------------------------------------------------------------- scene
+Position = Annotated[Vector, Field(min_length=3, max_length=3)] | ParamRef
+Angles = Annotated[Vector, Field(min_length=3, max_length=3)] | ParamRef
+
+
 class BoxObject(Model):
     """A box of full side lengths ``size`` (m) centred at ``position``, rotated by ``rpy``."""
 
     type: Literal["box"]
     size: Annotated[list[Positive], Field(min_length=3, max_length=3)]
-    position: Annotated[Vector, Field(min_length=3, max_length=3)]
-    rpy: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+    position: Position = Field(description="centre (m); may be a runtime parameter")
+    rpy: Angles = Field([0.0, 0.0, 0.0], description="roll, pitch, yaw (rad); may be a "
+                        "runtime parameter")
 
 
 class SphereObject(Model):
     type: Literal["sphere"]
     radius: Positive
-    position: Annotated[Vector, Field(min_length=3, max_length=3)]
+    position: Position
 
 
 class CylinderObject(Model):
-    """A cylinder along its local z axis."""
+    """A cylinder along its local z axis, ``length`` (m) long, centred at ``position``."""
 
     type: Literal["cylinder"]
     radius: Positive
     length: Positive
-    position: Annotated[Vector, Field(min_length=3, max_length=3)]
-    rpy: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+    position: Position
+    rpy: Angles = [0.0, 0.0, 0.0]
 
 
-SceneObject = Annotated[BoxObject | SphereObject | CylinderObject, Field(discriminator="type")]
+class CapsuleObject(Model):
+    """The points within ``radius`` of a segment ``length`` long along the local z axis."""
+
+    type: Literal["capsule"]
+    radius: Positive
+    length: Positive
+    position: Position
+    rpy: Angles = [0.0, 0.0, 0.0]
+
+
+SceneObject = Annotated[BoxObject | SphereObject | CylinderObject | CapsuleObject,
+                        Field(discriminator="type")]
+
+
+# -------------------------------------------------------------------- bodies
+class BodySphere(Model):
+    offset: Annotated[Vector, Field(min_length=3, max_length=3)] = Field(
+        description="centre in the link's frame (m)")
+    radius: Positive = Field(description="m")
+
+
+class BodySpec(Model):
+    """Spheres fixed to a link: the robot's collision geometry as the tree sees it."""
+
+    link: str = Field(description="a URDF frame (link) name")
+    spheres: Annotated[list[BodySphere], Field(min_length=1)]
 
 
 # --------------------------------------------------------------------- spec
@@ -321,5 +377,9 @@ class Spec(Model):
     nodes: dict[Name, NodeSpec] = Field(default_factory=dict)
     leaves: dict[Name, LeafSpec] = Field(min_length=1)
     train: TrainSpec = Field(default_factory=TrainSpec)
-    scene: dict[Name, SceneObject] = Field(default_factory=dict, description="objects for "
-                                           "collision checks in evaluation (world frame)")
+    scene: dict[Name, SceneObject] = Field(default_factory=dict, description="objects in the "
+                                           "world frame: the obstacles of object_distance "
+                                           "maps and collision leaves, and the world that "
+                                           "evaluation checks collisions against")
+    bodies: dict[Name, BodySpec] = Field(default_factory=dict, description="spheres on the "
+                                         "robot's links, for collision leaves")

@@ -1,0 +1,99 @@
+"""The ``collision`` leaf: robot bodies kept off scene objects, written as one line.
+
+``expand_collisions`` turns each collision leaf of a spec into the plain tree it
+stands for, before the semantic pass builds it:
+
+    <leaf>__<body>_<i>           frame_point: sphere i of the body, on its link
+    <leaf>__<body>_<i>__<obj>    object_distance: signed distance to the object less
+                                 the sphere's radius, with an obstacle barrier on it
+
+so every (sphere, object) pair has its own barrier (gain, cutoff, metric from
+the leaf). The groups it returns let summaries and drawings show counts per
+body and object instead of hundreds of nodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .errors import SpecError, did_you_mean
+from .spec.models import CollisionLeaf, FramePointMap, NodeSpec, ObjectDistanceMap, ObstacleLeaf
+
+SEP = "__"  # expanded names: <leaf>__<body>_<i>[__<object>]; not allowed in spec names
+
+
+@dataclass
+class CollisionGroup:
+    """What one collision leaf expanded into."""
+
+    leaf: str
+    bodies: dict[str, int] = field(default_factory=dict)  # body -> number of spheres
+    obstacles: list[str] = field(default_factory=list)
+    nodes: list[str] = field(default_factory=list)
+    leaves: list[str] = field(default_factory=list)
+
+    @property
+    def pairs(self) -> int:
+        return len(self.leaves)
+
+    def describe(self) -> str:
+        spheres = sum(self.bodies.values())
+        return (f"collision: {spheres} spheres on {len(self.bodies)} bodies x "
+                f"{len(self.obstacles)} objects = {self.pairs} pairs")
+
+
+def _names(value, known: dict, smap, path, what: str) -> list[str]:
+    if value == "all":
+        if not known:
+            raise SpecError(smap.issue(path, f"'all' {what}, but the spec declares none"))
+        return list(known)
+    issues = [smap.issue((*path, i), f"unknown {what[:-1]} '{n}'" + did_you_mean(n, known))
+              for i, n in enumerate(value) if n not in known]
+    if issues:
+        raise SpecError(issues)
+    return list(dict.fromkeys(value))
+
+
+def expand_collisions(spec, smap, frames: list[str]):
+    """(nodes, leaves, groups): the spec's nodes and leaves with every collision leaf
+    replaced by the nodes and obstacle leaves it stands for."""
+    issues = [smap.issue(("bodies", b, "link"), f"unknown link '{body.link}'"
+                         + did_you_mean(body.link, frames))
+              for b, body in spec.bodies.items() if body.link not in frames]
+    issues += [smap.issue((kind, n), f"'{n}': names with '{SEP}' are kept for the nodes that "
+                          "collision leaves add", at_key=True)
+               for kind in ("nodes", "leaves", "bodies", "scene")
+               for n in getattr(spec, kind) if SEP in n]
+    if issues:
+        raise SpecError(issues)
+    nodes, leaves, groups = dict(spec.nodes), {}, {}
+    for name, lspec in spec.leaves.items():
+        if not isinstance(lspec, CollisionLeaf):
+            leaves[name] = lspec
+            continue
+        path = ("leaves", name)
+        group = CollisionGroup(name)
+        bodies = _names(lspec.bodies, spec.bodies, smap, (*path, "bodies"), "bodies")
+        group.obstacles = _names(lspec.obstacles, spec.scene, smap, (*path, "obstacles"),
+                                 "objects")
+        for b in bodies:
+            body = spec.bodies[b]
+            group.bodies[b] = len(body.spheres)
+            for i, sphere in enumerate(body.spheres):
+                point = f"{name}{SEP}{b}_{i}"
+                nodes[point] = NodeSpec(parent="root", map=FramePointMap(
+                    type="frame_point", frame=body.link, offset=list(sphere.offset)))
+                group.nodes.append(point)
+                for obj in group.obstacles:
+                    pair = f"{point}{SEP}{obj}"
+                    nodes[pair] = NodeSpec(parent=point, map=ObjectDistanceMap(
+                        type="object_distance", object=obj, radius=sphere.radius))
+                    leaves[pair] = ObstacleLeaf(type="obstacle", node=pair, gain=lspec.gain,
+                                                cutoff=lspec.cutoff, metric=lspec.metric)
+                    group.nodes.append(pair)
+                    group.leaves.append(pair)
+                for added in (("nodes", point), *[(k, f"{point}{SEP}{o}") for k in
+                                                  ("nodes", "leaves") for o in group.obstacles]):
+                    smap.positions.setdefault(added, smap.positions.get(path, (1, 1)))
+        groups[name] = group
+    return nodes, leaves, groups
