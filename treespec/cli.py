@@ -283,6 +283,59 @@ def evaluate_cmd(spec, weights, demos, starts, duration, dt, tolerance, out, no_
 
 
 @cli.command()
+@click.argument("robot")
+@click.option("-o", "--output", "out", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="write the bodies: section here (default: print it)")
+@click.option("--overshoot", type=POSITIVE, default=0.02, show_default=True,
+              help="how far a sphere may reach outside the geometry (m)")
+@click.option("--coverage", type=Number(0.0), default=0.99, show_default=True,
+              help="fraction of the surface the spheres must contain")
+@click.option("--link", "links", multiple=True, help="only these links (repeatable)")
+@click.option("--seed", type=Number(0, open_low=False, integer=True), default=0)
+@reports_errors
+def spheres(robot: str, out: Path | None, overshoot: float, coverage: float, links, seed) -> None:
+    """Fit spheres to ROBOT's collision geometry (a spec, a URDF or a robot name)."""
+    import time
+
+    from .geometry.spheres import bodies_yaml, fit_robot
+
+    if coverage > 1:
+        raise click.BadParameter("at most 1", param_hint="'--coverage'")
+    model = _robot_of(robot)
+    t0 = time.perf_counter()
+    fits = fit_robot(model, overshoot, coverage, list(links) or None, seed)
+    seconds = time.perf_counter() - t0
+    for f in fits:
+        click.echo(f"{f.link:24s} {len(f.spheres):3d} spheres  coverage {f.coverage:.4f}  "
+                   f"overshoot {f.overshoot * 100:.2f} cm", err=out is None)
+    click.echo(f"{sum(len(f.spheres) for f in fits)} spheres on {len(fits)} links in "
+               f"{seconds:.1f} s", err=out is None)
+    header = (f"treespec spheres {robot}: overshoot <= {overshoot} m, coverage >= {coverage} "
+              f"(of 10,000 surface samples per link)")
+    text = bodies_yaml(fits, header)
+    if out is None:
+        click.echo(text, nl=False)
+    else:
+        out.write_text(text)
+        click.echo(f"wrote {out}")
+
+
+def _robot_of(value: str):
+    """The robot of a spec file, or of a URDF path or example-robot-data name."""
+    from .robot import build_urdf_robot
+    from .spec.models import UrdfRobotSpec
+    from .spec.source import SourceMap
+
+    if value.endswith((".yaml", ".yml")):
+        from .tree import load
+
+        return load(Path(value)).robot
+    smap = SourceMap(value)
+    smap.positions[()] = (1, 1)
+    return build_urdf_robot(UrdfRobotSpec(urdf=value), Path.cwd(), smap)
+
+
+@cli.command()
 def schema() -> None:
     """Print the JSON schema of the spec format."""
     from .spec import schema_json

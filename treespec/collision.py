@@ -3,8 +3,8 @@
 ``expand_collisions`` turns each collision leaf of a spec into the plain tree it
 stands for, before the semantic pass builds it:
 
-    <leaf>__<body>_<i>           frame_point: sphere i of the body, on its link
-    <leaf>__<body>_<i>__<obj>    object_distance: signed distance to the object less
+    <leaf>_<body>_<i>            frame_point: sphere i of the body, on its link
+    <leaf>_<body>_<i>_<obj>      object_distance: signed distance to the object less
                                  the sphere's radius, with an obstacle barrier on it
 
 so every (sphere, object) pair has its own barrier (gain, cutoff, metric from
@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from .errors import SpecError, did_you_mean
 from .spec.models import CollisionLeaf, FramePointMap, NodeSpec, ObjectDistanceMap, ObstacleLeaf
 
-SEP = "__"  # expanded names: <leaf>__<body>_<i>[__<object>]; not allowed in spec names
+SEP = "_"  # expanded names: <leaf>_<body>_<i>[_<object>] (names are C identifiers)
 
 
 @dataclass
@@ -60,10 +60,6 @@ def expand_collisions(spec, smap, frames: list[str]):
     issues = [smap.issue(("bodies", b, "link"), f"unknown link '{body.link}'"
                          + did_you_mean(body.link, frames))
               for b, body in spec.bodies.items() if body.link not in frames]
-    issues += [smap.issue((kind, n), f"'{n}': names with '{SEP}' are kept for the nodes that "
-                          "collision leaves add", at_key=True)
-               for kind in ("nodes", "leaves", "bodies", "scene")
-               for n in getattr(spec, kind) if SEP in n]
     if issues:
         raise SpecError(issues)
     nodes, leaves, groups = dict(spec.nodes), {}, {}
@@ -96,4 +92,21 @@ def expand_collisions(spec, smap, frames: list[str]):
                                                   ("nodes", "leaves") for o in group.obstacles]):
                     smap.positions.setdefault(added, smap.positions.get(path, (1, 1)))
         groups[name] = group
+    _check_clashes(spec, smap, groups)
     return nodes, leaves, groups
+
+
+def _check_clashes(spec, smap, groups: dict[str, CollisionGroup]) -> None:
+    """A name the expansion adds must not be one the spec already uses."""
+    taken = {**{n: ("nodes", n) for n in spec.nodes}, **{n: ("leaves", n) for n in spec.leaves}}
+    issues, added = [], {}
+    for g in groups.values():
+        for n in [*g.nodes, *g.leaves]:
+            where = taken.get(n) or (added.get(n) if n in added and added[n] != g.leaf else None)
+            if where:
+                issues.append(smap.issue(("leaves", g.leaf), f"collision leaf '{g.leaf}' adds "
+                                         f"a node or leaf named '{n}', which the spec already "
+                                         "uses; rename one of them"))
+            added.setdefault(n, g.leaf)
+    if issues:
+        raise SpecError(issues[:5])

@@ -33,9 +33,13 @@ EPS = 1e-12  # below this length, norms are replaced by a smooth quadratic
 
 
 def safe_norm(v: Any) -> Any:
-    """|v| with a finite gradient everywhere: |v|^2 / max(|v|, EPS)."""
+    """|v| with a finite gradient everywhere: |v|^2 / sqrt(max(|v|^2, EPS^2)).
+
+    (The square root of the clamped square: the derivative of sqrt at 0 is infinite,
+    and CasADi's fmax(sqrt(s), EPS) would multiply it by 0, giving NaN.)
+    """
     s = ca.sumsqr(v)
-    return s / ca.fmax(ca.sqrt(s), EPS)
+    return s / ca.sqrt(ca.fmax(s, EPS * EPS))
 
 
 def rotation_rpy(rpy: Any) -> Any:

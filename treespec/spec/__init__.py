@@ -12,7 +12,7 @@ from pydantic import ValidationError
 
 from ..errors import Issue, SpecError, did_you_mean
 from .models import SPEC_VERSION, Spec
-from .source import SourceMap, dotted, load_yaml, read_text
+from .source import SourceMap, dotted, load_yaml, merge_includes, read_text
 
 __all__ = [
     "LoadedSpec", "SourceMap", "Spec", "dotted", "load_spec", "load_spec_text", "parse_spec",
@@ -72,6 +72,8 @@ def parse_spec(data: Any, smap: SourceMap, base_dir: Path, text: str = "") -> Lo
     if version != SPEC_VERSION or isinstance(version, bool):
         raise SpecError(smap.issue(("treespec",), f"unknown format version {version!r}; "
                                    f"this treespec reads version {SPEC_VERSION}"))
+    if merge_includes(data, smap, base_dir):  # a saved spec must not depend on other files
+        text = json.dumps(data, sort_keys=True, indent=1)
     try:
         spec = Spec.model_validate(data)
     except ValidationError as exc:

@@ -25,7 +25,9 @@ SPEC_VERSION = 1
 MAX_DOF = 64
 
 ParamRef = Annotated[str, StringConstraints(pattern=r"^\$[A-Za-z_][A-Za-z0-9_]*$")]
-Name = Annotated[str, StringConstraints(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
+# a letter, then letters, digits and single underscores: every name becomes part of
+# CasADi function names and C identifiers, which allow no leading or double underscore
+Name = Annotated[str, StringConstraints(pattern=r"^[A-Za-z](_?[A-Za-z0-9])*$")]
 Vector = list[float]
 VectorOrRef = Vector | ParamRef
 ScalarOrRef = float | ParamRef
@@ -383,3 +385,6 @@ class Spec(Model):
                                            "evaluation checks collisions against")
     bodies: dict[Name, BodySpec] = Field(default_factory=dict, description="spheres on the "
                                          "robot's links, for collision leaves")
+    include: list[str] = Field(default_factory=list, description="files (relative to the "
+                               "spec) whose bodies and scene sections are merged into this "
+                               "spec's, e.g. the output of treespec spheres")

@@ -25,6 +25,13 @@ class SourceMap:
     file: str
     positions: dict[PathKey, tuple[int, int]] = field(default_factory=dict)
     key_positions: dict[PathKey, tuple[int, int]] = field(default_factory=dict)
+    files: dict[PathKey, str] = field(default_factory=dict)  # values from included files
+
+    def file_of(self, path: PathKey) -> str:
+        for k in range(len(path), 0, -1):
+            if tuple(path[:k]) in self.files:
+                return self.files[tuple(path[:k])]
+        return self.file
 
     def locate(self, path: PathKey) -> Location:
         """The position of ``path``, or of its nearest recorded ancestor."""
@@ -32,7 +39,7 @@ class SourceMap:
         while path and path not in self.positions:
             path = path[:-1]
         line, col = self.positions.get(path, (1, 1))
-        return Location(self.file, line, col)
+        return Location(self.file_of(path), line, col)
 
     def resolve(self, loc: tuple[Any, ...]) -> PathKey:
         """Drop the parts of a pydantic error location that are not data keys.
@@ -51,7 +58,7 @@ class SourceMap:
         """An issue at ``path``'s value, or at its key when ``at_key`` (unknown fields)."""
         if at_key and tuple(path) in self.key_positions:
             line, col = self.key_positions[tuple(path)]
-            return Issue(Location(self.file, line, col), dotted(path), message)
+            return Issue(Location(self.file_of(path), line, col), dotted(path), message)
         return Issue(self.locate(path), dotted(path), message)
 
 
@@ -213,3 +220,52 @@ def read_text(path: str | Path) -> str:
 
 def read_yaml(path: str | Path) -> tuple[Any, SourceMap]:
     return load_yaml(read_text(path), str(Path(path)))
+
+
+INCLUDABLE = ("bodies", "scene")
+MAX_INCLUDES = 16
+
+
+def merge_includes(data: Any, smap: SourceMap, base_dir: Path) -> bool:
+    """Merge the files a spec's ``include:`` names (``bodies`` and ``scene`` sections, e.g.
+    from ``treespec spheres``) into ``data``, keeping each value's file and position.
+    Returns whether anything was included. Included files may not include others."""
+    if not isinstance(data, dict) or "include" not in data:
+        return False
+    names = data.pop("include")
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names) or \
+            len(names) > MAX_INCLUDES:
+        raise SpecError(smap.issue(("include",), f"include: a list of at most {MAX_INCLUDES} "
+                                   "file names, relative to the spec"))
+    for i, name in enumerate(names):
+        path = base_dir / name
+        if not path.is_file():
+            raise SpecError(smap.issue(("include", i), f"included file not found: {path}"))
+        sub, ssmap = load_yaml(read_text(path), str(path))
+        if not isinstance(sub, dict) or set(sub) - set(INCLUDABLE):
+            extra = sorted(set(sub) - set(INCLUDABLE)) if isinstance(sub, dict) else sub
+            raise SpecError(ssmap.issue((), "an included file holds only "
+                                        f"{' and '.join(INCLUDABLE)} sections; found "
+                                        f"{extra!r:.60}"))
+        for section, entries in sub.items():
+            if not isinstance(entries, dict):
+                raise SpecError(ssmap.issue((section,), f"'{section}' must be a mapping of names"))
+            if section not in data:  # the section comes from the included file alone
+                smap.positions[(section,)] = ssmap.positions[(section,)]
+                smap.files[(section,)] = str(path)
+            target = data.setdefault(section, {})
+            if not isinstance(target, dict):
+                raise SpecError(smap.issue((section,), f"'{section}' must be a mapping of names"))
+            for key, value in entries.items():
+                if key in target:
+                    raise SpecError(ssmap.issue((section, key), f"'{key}' is already in the "
+                                                f"spec's {section}", at_key=True))
+                target[key] = value
+                smap.files[(section, key)] = str(path)
+                for p, pos in ssmap.positions.items():
+                    if p[:2] == (section, key):
+                        smap.positions[p] = pos
+                for p, pos in ssmap.key_positions.items():
+                    if p[:2] == (section, key):
+                        smap.key_positions[p] = pos
+    return True
