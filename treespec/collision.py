@@ -99,7 +99,8 @@ def expand_collisions(spec, smap, frames: list[str]):
 def _check_clashes(spec, smap, groups: dict[str, CollisionGroup]) -> None:
     """A name the expansion adds must not be one the spec already uses."""
     taken = {**{n: ("nodes", n) for n in spec.nodes}, **{n: ("leaves", n) for n in spec.leaves}}
-    issues, added = [], {}
+    issues = []
+    added: dict[str, str] = {}
     for g in groups.values():
         for n in [*g.nodes, *g.leaves]:
             where = taken.get(n) or (added.get(n) if n in added and added[n] != g.leaf else None)

@@ -59,7 +59,9 @@ def _box_mesh(half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _revolved(profile: list[tuple[float, float]], n: int = 32) -> tuple[np.ndarray, np.ndarray]:
     """A closed surface of revolution about z from (radius, z) points, bottom to top."""
     ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    V, F, rings = [], [], []
+    V: list[list[float]] = []
+    F: list[list[int]] = []
+    rings: list[list[int]] = []
     for r, z in profile:
         if r == 0:
             rings.append([len(V)])
