@@ -90,6 +90,16 @@ SPECS = {  # name: (spec text or bytes, extra files, needle in the spec text or 
     "expr_deep": (expr("(" * 200 + "x[0]" + ")" * 200), {}, "\"(", "nests"),
     "expr_import": (expr("__import__('os').system('true')"), {}, "\"__import__",
                     "unknown function"),
+    "include_missing": (POINT + "include: [nothere.yaml]\n" + REG, {}, "nothere.yaml",
+                        "included file not found"),
+    "include_other_sections": (POINT + "include: [inc.yaml]\n" + REG,
+                               {"inc.yaml": "leaves: {x: {node: root, type: regularizer}}\n"},
+                               None, "holds only bodies and scene"),
+    "include_clash": (POINT + "include: [inc.yaml]\nscene:\n  b: {type: sphere, radius: 0.1, "
+                      "position: [0, 0, 0]}\n" + REG,
+                      {"inc.yaml": "scene:\n  b: {type: sphere, radius: 0.2, "
+                                   "position: [1, 0, 0]}\n"},
+                      None, "already in the spec's scene"),
     "urdf_limits": (HEAD + ROBOT_U + REG, {"u.urdf": urdf(lo="1", hi="-1")}, "u.urdf",
                     "lower limit 1.0 above its upper limit -1.0"),
     "urdf_zero_axis": (HEAD + ROBOT_U + REG, {"u.urdf": urdf(axis="0 0 0")}, "u.urdf",
@@ -120,8 +130,8 @@ def test_hostile_spec_is_refused_with_its_location(case, tmp_path):
     proc = cli(["validate", str(spec)], tmp_path)
     assert_refused(proc, message)
     first = proc.stderr.splitlines()[0]
-    assert first.startswith(f"{spec}:"), first
-    if needle is not None:
+    assert first.startswith(f"{tmp_path}/") and ".yaml:" in first, first  # the spec, or a
+    if needle is not None:  # file it includes
         line, col = _position(content if isinstance(content, str) else content.decode(), needle)
         assert first.startswith(f"{spec}:{line}:{col}: "), (first, line, col)
 
