@@ -25,10 +25,11 @@ def attractor_potential(z, goal, gain=1.0, max_speed=0.5, metric=10.0):
 
 def _barrier(d, gain, cutoff):
     """(-dPhi/dd, Phi, w) of the shared 1-D barrier."""
-    dc = max(d, 1e-6 * cutoff)
-    r = max(1.0 / dc - 1.0 / cutoff, 0.0)
-    force = gain * r / dc**2 if d > 1e-6 * cutoff else 0.0
-    return force, 0.5 * gain * r**2, max(1.0 - d / cutoff, 0.0) ** 2
+    delta = 1e-2 * cutoff  # below it the potential continues along its tangent
+    r = max(1.0 / max(d, delta) - 1.0 / cutoff, 0.0)
+    force = gain * r / max(d, delta) ** 2
+    phi = 0.5 * gain * r**2 + (force * (delta - d) if d < delta else 0.0)
+    return force, phi, max(1.0 - d / cutoff, 0.0) ** 2
 
 
 def obstacle(d, gain=1e-3, cutoff=0.1, metric=10.0):

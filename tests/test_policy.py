@@ -32,7 +32,8 @@ def test_native_backend_is_used_and_agrees_with_casadi(tree, policy, rng):
     Q = inside(rng, tree, 200)
     for q in Q:
         assert np.abs(policy(q) - vm(q)).max() <= 1e-12 * max(1, np.abs(vm(q)).max())
-    assert np.abs(policy.batch(Q) - vm.batch(Q)).max() <= 1e-10
+    ref = vm.batch(Q)
+    assert np.abs(policy.batch(Q) - ref).max() <= 1e-12 * max(1, np.abs(ref).max())
 
 
 def test_batch_equals_single_calls(policy, rng):
