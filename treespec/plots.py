@@ -33,10 +33,18 @@ def tree_layout(tree) -> dict[str, tuple[float, float, str, str]]:
     """Boxes: key -> (x, y, label, color). Leaves are the slots; parents centre on children."""
     boxes: dict[str, tuple[float, float, str, str]] = {}
     slot = [0.0]
+    grouped = {n for g in tree.groups.values() for n in g.nodes}
 
     def place(name: str, depth: int) -> float:
         node = tree.nodes[name]
-        xs = [place(c, depth + 1) for c in node.children]
+        xs = [place(c, depth + 1) for c in node.children if c not in grouped]
+        if name == "root":  # a collision leaf is one box: its counts, not its nodes
+            for gname, g in tree.groups.items():
+                boxes[f"group:{gname}"] = (slot[0], depth + 1, f"{gname}\ncollision\n"
+                                           f"{sum(g.bodies.values())} spheres x "
+                                           f"{len(g.obstacles)} objects", "fixed")
+                xs.append(slot[0])
+                slot[0] += 1
         for leaf_name in node.leaves:
             leaf = tree.leaves[leaf_name]
             kind = "learned" if leaf.learnable else "fixed"
@@ -68,6 +76,8 @@ def draw_tree(tree, path: str | Path) -> Path:
         kind, name = key.split(":", 1)
         if kind == "latent":
             parent_key: str | None = f"leaf:{name}"
+        elif kind == "group":
+            parent_key = "node:root"
         elif kind == "leaf":
             parent_key = f"node:{tree.leaves[name].node}"
         else:
