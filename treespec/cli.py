@@ -203,6 +203,7 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
                      if tree.source.spec.train.demos else None)
     if path is None:
         raise TreespecError("no demonstrations: give --demos or set train.demos in the spec")
+    _report_barriers(tree, path)
     try:
         result = run_train(tree, path, out, config, resume=resume)
     except KeyboardInterrupt:
@@ -213,6 +214,22 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
                f"{result.seconds:.1f} s; loss {result.first_loss:.4g} -> best validation "
                f"{result.best_validation:.4g} (epoch {result.best_epoch})")
     click.echo(f"wrote {result.weights}, {out / 'loss.csv'}")
+
+
+def _report_barriers(tree, path: Path) -> None:
+    """Say which demonstration states lie inside or near a hand-designed barrier."""
+    from .learn.checks import barrier_hits
+
+    hits = barrier_hits(tree, _load_demos(tree, path))
+    if not hits:
+        return
+    click.echo(f"{len(hits)} hand-designed barriers are active on the demonstrations (their "
+               "push can dwarf the learned leaves'; move the demonstrations, or lower the "
+               "barrier's cutoff or gain):", err=True)
+    for hit in hits[:10]:
+        click.echo(f"  {hit.describe()}", err=True)
+    if len(hits) > 10:
+        click.echo(f"  ... and {len(hits) - 10} more", err=True)
 
 
 def _load_demos(tree, path: Path | None):

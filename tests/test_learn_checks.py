@@ -1,0 +1,56 @@
+"""The pre-training report of demonstration states inside or near hand-designed barriers."""
+
+from __future__ import annotations
+
+import numpy as np
+from conftest import tree_from_text
+
+from treespec.learn.checks import barrier_hits
+from treespec.learn.demos import Demo, save_demos_npz
+
+SPEC = """
+treespec: 1
+name: checks
+robot: {dof: 2, lower: [-1, -1], upper: [1, 1]}
+nodes:
+  clear: {parent: root, map: {type: sphere_distance, center: [0.3, 0.0], radius: 0.1}}
+leaves:
+  avoid: {node: clear, type: obstacle, cutoff: 0.1}
+  limits: {node: root, type: joint_limits, cutoff: 0.2}
+  f: {node: root, type: learned, goal: [0.0, 0.0], layers: 2, features: 8, hidden: [8]}
+"""
+
+
+def _demo() -> Demo:
+    t = np.linspace(0, 1, 101)
+    q = np.stack([np.linspace(-0.95, 0.6, 101), np.zeros(101)], 1)  # through the obstacle
+    return Demo("d0", t, q, np.gradient(q, t, axis=0))
+
+
+def test_states_near_barriers_are_counted_with_the_worst_one():
+    tree = tree_from_text(SPEC)
+    demo = _demo()
+    hits = {h.barrier: h for h in barrier_hits(tree, [demo])}
+    d = np.abs(demo.q[:, 0] - 0.3) - 0.1  # the obstacle's distance, by hand
+    avoid = hits["avoid"]
+    assert avoid.near == int((d < 0.1).sum()) and avoid.inside == int((d <= 0).sum())
+    assert avoid.worst == np.min(d) and avoid.where == f"d0[{int(np.argmin(d))}]"
+    lim = hits["limits: q0"]
+    gap = np.minimum(demo.q[:, 0] + 1, 1 - demo.q[:, 0])
+    assert lim.near == int((gap < 0.2).sum()) and abs(lim.worst - 0.05) < 1e-12
+    assert "limits: q1" not in hits  # q1 stays at 0, a whole metre from its limits
+    assert list(hits)[0] == "avoid"  # the deepest first
+
+
+def test_train_reports_them_before_it_starts(runner, tmp_path):
+    from treespec.cli import cli
+
+    (tmp_path / "s.yaml").write_text(SPEC)
+    demo = _demo()
+    save_demos_npz(tmp_path / "d.npz", ["q0", "q1"], [(demo.t, demo.q)])
+    result = runner.invoke(cli, ["train", str(tmp_path / "s.yaml"), "--demos",
+                                 str(tmp_path / "d.npz"), "--epochs", "1", "-o",
+                                 str(tmp_path / "o")])
+    assert result.exit_code == 0, result.output
+    assert "2 hand-designed barriers are active on the demonstrations" in result.stderr
+    assert "avoid: " in result.stderr and "inside" in result.stderr

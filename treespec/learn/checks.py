@@ -1,0 +1,88 @@
+"""Before training: demonstration states inside or near a hand-designed barrier.
+
+A barrier (an obstacle leaf, a collision leaf's pairs, joint limits) pushes
+harder than any learned leaf can offer once a state is within its cutoff, and
+without bound as the distance goes to 0; demonstrations that pass there make
+end-to-end training fight the barrier (losses of 1e7 were seen). This module
+finds those states, so ``treespec train`` can say which, before it starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..compile import forward
+
+
+@dataclass
+class BarrierHit:
+    """One barrier's demonstration states within its cutoff."""
+
+    barrier: str  # leaf name, "<collision leaf>: <body> / <object>", or "limits: <joint>"
+    near: int  # states within the cutoff
+    inside: int  # states at distance <= 0
+    worst: float  # smallest distance (m or rad)
+    where: str  # demonstration and sample of the smallest distance
+    cutoff: float
+
+    def describe(self) -> str:
+        return (f"{self.barrier}: {self.near} states within its cutoff {self.cutoff:g}, "
+                f"{self.inside} inside; nearest {self.worst:.4g} at {self.where}")
+
+
+def _obstacle_distances(tree):
+    """(names, cutoffs, Function q, P -> the distance of every obstacle leaf's node)."""
+    names = [n for n, leaf in tree.leaves.items() if leaf.type == "obstacle"]
+    if not names:
+        return [], [], None
+    q = ca.SX.sym("q", tree.robot.dof)
+    P = ca.SX.sym("P", tree.params.size)
+    z, _ = forward(tree, q, P)
+    d = ca.vertcat(*[z[tree.leaves[n].node][0] for n in names])
+    cutoffs = [tree.leaves[n].spec.cutoff for n in names]
+    return names, cutoffs, ca.Function("distances", [q, P], [d])
+
+
+def barrier_hits(tree, demos) -> list[BarrierHit]:
+    """Every barrier that some demonstration state comes within the cutoff of."""
+    if not demos:
+        return []
+    Q = np.concatenate([d.q for d in demos])
+    where = [f"{d.name}[{k}]" for d in demos for k in range(len(d.q))]
+    rows: dict[str, list] = {}
+    names, cutoffs, f = _obstacle_distances(tree)
+    if f is not None:
+        D = np.asarray(f.map(len(Q))(Q.T, np.tile(tree.params.defaults[:, None], len(Q))))
+        pair_of = {leaf: (g.leaf, leaf) for g in tree.groups.values() for leaf in g.leaves}
+        for i, n in enumerate(names):
+            label = _pair_label(tree, *pair_of[n]) if n in pair_of else n
+            rows.setdefault(label, []).append((D[i], cutoffs[i]))
+    for name, leaf in tree.leaves.items():
+        if leaf.type == "joint_limits":
+            for i in leaf.bounded:
+                dist = np.minimum(Q[:, i] - leaf.lo[i], leaf.hi[i] - Q[:, i])
+                rows[f"{name}: {tree.robot.joint_names[i]}"] = [(dist, leaf.spec.cutoff)]
+    hits = []
+    for label, parts in rows.items():
+        dist = np.min([p for p, _ in parts], axis=0)
+        cutoff = parts[0][1]
+        near = dist < cutoff
+        if near.any():
+            k = int(np.argmin(dist))
+            hits.append(BarrierHit(label, int(near.sum()), int((dist <= 0).sum()),
+                                   float(dist[k]), where[k], cutoff))
+    return sorted(hits, key=lambda h: h.worst)
+
+
+def _pair_label(tree, group: str, leaf: str) -> str:
+    """'<collision leaf>: <body> / <object>' for an expanded pair's obstacle leaf."""
+    g = tree.groups[group]
+    rest = leaf[len(group) + 1:]
+    for body in sorted(g.bodies, key=len, reverse=True):
+        if rest.startswith(body + "_"):
+            obj = rest[len(body) + 1:].split("_", 1)[1]  # drop the sphere's index
+            return f"{group}: {body} / {obj}"
+    return leaf
