@@ -320,3 +320,20 @@ def test_a_start_inside_an_obstacle_gets_a_finite_velocity_that_points_out():
         qd = policy(q, box_at=at)
         assert np.isfinite(qd).all()
         assert (J @ qd).item() > 0
+
+
+def test_view_draws_a_png(tmp_path, runner):
+    from treespec.cli import cli
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(PANDA)
+    out = tmp_path / "scene.png"
+    result = runner.invoke(cli, ["view", str(spec), "--q", "0,-0.3,0,-2.2,0,2.0,0.785",
+                                 "--param", "box_at=0.5,0.1,0.3", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    data = out.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    assert width >= 600 and height >= 500
+    bad = runner.invoke(cli, ["view", str(spec), "--q", "0,0", "-o", str(out)])
+    assert bad.exit_code == 2 and "needs 7 joint values" in bad.stderr

@@ -371,6 +371,27 @@ def schema() -> None:
 
 @cli.command()
 @spec_arg
+@click.option("--q", "q", required=True, help="the configuration 'q1,q2,...' (rad or m)")
+@click.option("--param", "params", multiple=True, help="NAME=V1,V2,... (repeatable)")
+@click.option("-o", "--output", "out", type=click.Path(dir_okay=False, path_type=Path),
+              default=Path("scene.png"), show_default=True)
+@reports_errors
+def view(spec: Path, q: str, params, out: Path) -> None:
+    """Draw the robot of SPEC at a configuration, its body spheres and the scene (PNG)."""
+    from .evaluate import parse_params, parse_starts
+    from .tree import load
+    from .view import draw_scene
+
+    tree = load(spec)
+    if tree.robot.model is None:
+        raise TreespecError("treespec view draws URDF robots; this spec is a point system")
+    start = parse_starts([q], tree.robot.dof)[0]
+    draw_scene(tree, start, out, parse_params(list(params), tree.params))
+    click.echo(f"wrote {out}")
+
+
+@cli.command()
+@spec_arg
 @click.option("-o", "--output", "out", type=click.Path(dir_okay=False, path_type=Path),
               default=Path("tree.png"), show_default=True)
 @reports_errors

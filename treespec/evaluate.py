@@ -90,8 +90,8 @@ def run_rollout(tree, policy, starts, duration, dt, method, params, out: Path,
         P, quats = frame_poses(tree.robot, frame, traj)
         arrays.update(position=P, quaternion=quats, frame=np.array(frame))
         demo_paths = [frame_poses(tree.robot, frame, d.q)[0] for d in demos or []]
-        centres = {n: o.pose(tree.params.defaults)[0] for n, o in tree.scene.items()}
-        files.append(plot_paths(P, out / "path.png", demo_paths, centres))
+        pvec = tree.params.pack(params) if params else tree.params.defaults
+        files.append(plot_paths(P, out / "path.png", demo_paths, tree.scene, pvec=pvec))
     np.savez(out / "rollout.npz", **arrays)
     files.append(plot_joints(t, traj, tree.robot.joint_names, out / "joints.png",
                              tree.robot.lower, tree.robot.upper))
