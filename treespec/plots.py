@@ -98,9 +98,16 @@ def draw_tree(tree, path: str | Path) -> Path:
     ax.legend(handles=legend, loc="lower left", fontsize=7, frameon=False)
     ax.axis("off")
     ax.set_title(f"{tree.name}: transform tree", fontsize=10)
+    return save_figure(fig, path, 130)
+
+
+def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
+    """Lay out, write as PNG and close a figure."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=130)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 

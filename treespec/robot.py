@@ -151,6 +151,20 @@ class Robot:
     def kinematics(self, q: ca.SX) -> Kinematics:
         return Kinematics(self, q)
 
+    def collision_model(self, what: str):
+        """Pinocchio's geometry model of the URDF's <collision> elements (meshes found
+        through example-robot-data's share folder or the URDF's own folder)."""
+        import pinocchio as pin
+
+        if self.model is None or self.urdf_path is None:
+            raise RobotError(f"{what} needs a URDF robot")
+        dirs = [str(robots_dir().parents[1]), str(self.urdf_path.parent)]
+        try:
+            return pin.buildGeomFromUrdf(self.model, str(self.urdf_path), pin.COLLISION,
+                                         package_dirs=dirs)
+        except ValueError as exc:
+            raise RobotError(f"{self.urdf_path}: collision geometry: {exc}") from None
+
 
 def _skew(a: ca.SX) -> ca.SX:
     return ca.vertcat(ca.horzcat(0, -a[2], a[1]), ca.horzcat(a[2], 0, -a[0]),

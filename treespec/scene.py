@@ -15,8 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import RobotError
-from .robot import Robot, robots_dir
+from .robot import Robot
 
 
 def _placement(position, rpy):
@@ -50,14 +49,7 @@ class CollisionChecker:
         import pinocchio as pin
 
         robot = tree.robot
-        if robot.model is None:
-            raise RobotError("collision checks need a URDF robot")
-        dirs = [str(robots_dir().parents[1]), str(robot.urdf_path.parent)]
-        try:
-            geom = pin.buildGeomFromUrdf(robot.model, str(robot.urdf_path), pin.COLLISION,
-                                         package_dirs=dirs)
-        except ValueError as exc:
-            raise RobotError(f"{robot.urdf_path}: collision meshes: {exc}") from None
+        geom = robot.collision_model("collision checks")
         n_robot = geom.ngeoms
         fixed = {i for i in range(n_robot) if geom.geometryObjects[i].parentJoint == 0}
         names = []

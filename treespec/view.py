@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .plots import _pyplot
+from .plots import _pyplot, save_figure
 
 
 def _sphere_mesh(centre, radius, n: int = 10):
@@ -90,8 +90,4 @@ def draw_scene(tree, q: np.ndarray, path: str | Path, params: dict | None = None
     ax.set_zlabel("z (m)")
     n = sum(len(b.spheres) for b in tree.source.spec.bodies.values())
     ax.set_title(f"{tree.name}: {n} body spheres, {len(tree.scene)} scene objects", fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

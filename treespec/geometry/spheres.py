@@ -104,18 +104,8 @@ def _primitive_mesh(shape) -> tuple[np.ndarray, np.ndarray]:
 def link_pieces(robot) -> dict[str, list[Piece]]:
     """Each link's collision geometry, in the link's own frame (the URDF's <collision>)."""
     import coal
-    import pinocchio as pin
 
-    from ..robot import robots_dir
-
-    if robot.model is None:
-        raise RobotError("fitting spheres needs a URDF robot")
-    dirs = [str(robots_dir().parents[1]), str(robot.urdf_path.parent)]
-    try:
-        geom = pin.buildGeomFromUrdf(robot.model, str(robot.urdf_path), pin.COLLISION,
-                                     package_dirs=dirs)
-    except ValueError as exc:
-        raise RobotError(f"{robot.urdf_path}: collision geometry: {exc}") from None
+    geom = robot.collision_model("fitting spheres")
     out: dict[str, list[Piece]] = {}
     for g in geom.geometryObjects:
         frame = robot.model.frames[g.parentFrame]
