@@ -337,3 +337,44 @@ def test_view_draws_a_png(tmp_path, runner):
     assert width >= 600 and height >= 500
     bad = runner.invoke(cli, ["view", str(spec), "--q", "0,0", "-o", str(out)])
     assert bad.exit_code == 2 and "needs 7 joint values" in bad.stderr
+
+
+def test_self_collision_pairs_measure_sphere_distances():
+    """Every sphere of the forearm against every sphere of the hand: the distance is
+    |c_a - c_b| - r_a - r_b with the centres from Pinocchio's kinematics, and its
+    Jacobian matches central finite differences."""
+    text = PANDA.replace("obstacles: all,", "obstacles: [], self_collision: [[forearm, hand]],")
+    tree = tree_from_text(text)
+    group = tree.groups["keep_out"]
+    assert group.self_pairs == 2 * 3 and group.pairs == 6
+    assert "6 self-collision pairs" in tree.summary()
+    policy = tree.compile(native=False)
+    model, data = tree.robot.model, tree.robot.model.createData()
+    spec = tree.source.spec
+    rng = np.random.default_rng(5)
+    for q in rng.uniform(-1, 1, (5, 7)) + np.array([0, -0.3, 0, -2.0, 0, 2.0, 0.8]):
+        pin.framesForwardKinematics(model, data, tree.robot.pinocchio_q(q))
+        for i, sa in enumerate(spec.bodies["forearm"].spheres):
+            for j, sb in enumerate(spec.bodies["hand"].spheres):
+                ca_ = data.oMf[tree.robot.frame_id("panda_link5")].act(np.array(sa.offset))
+                cb = data.oMf[tree.robot.frame_id("panda_hand")].act(np.array(sb.offset))
+                name = f"keep_out_forearm_{i}_hand_{j}"
+                d, J = policy.task(name, q)
+                assert d[0] == pytest.approx(np.linalg.norm(ca_ - cb) - sa.radius - sb.radius,
+                                             abs=1e-12)
+                fd = central_jacobian(lambda x, n=name: policy.task(n, x)[0], q)
+                assert np.abs(J - fd).max() <= 1e-6
+
+
+@pytest.mark.parametrize("pairs, message", [("[[forearm, hnad]]", "did you mean 'hand'?"),
+                                            ("[[hand, hand]]", "cannot collide with itself")])
+def test_bad_self_collision_pairs_are_located(pairs, message, runner, tmp_path):
+    from treespec.cli import cli
+
+    text = PANDA.replace("obstacles: all,", f"obstacles: all, self_collision: {pairs},")
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(text)
+    result = runner.invoke(cli, ["validate", str(spec)])
+    assert result.exit_code == 2 and message in result.stderr
+    line = text.count("\n", 0, text.index(pairs)) + 1
+    assert result.stderr.startswith(f"{spec}:{line}:"), result.stderr

@@ -6,6 +6,8 @@ stands for, before the semantic pass builds it:
     <leaf>_<body>_<i>            frame_point: sphere i of the body, on its link
     <leaf>_<body>_<i>_<obj>      object_distance: signed distance to the object less
                                  the sphere's radius, with an obstacle barrier on it
+    <leaf>_<a>_<i>_<b>_<j>       point_distance: sphere i of body a to sphere j of body b
+                                 (``self_collision`` pairs), with a barrier too
 
 so every (sphere, object) pair has its own barrier (gain, cutoff, metric from
 the leaf). The groups it returns let summaries and drawings show counts per
@@ -17,7 +19,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .errors import SpecError, did_you_mean
-from .spec.models import CollisionLeaf, FramePointMap, NodeSpec, ObjectDistanceMap, ObstacleLeaf
+from .spec.models import (
+    CollisionLeaf,
+    FramePointMap,
+    NodeSpec,
+    ObjectDistanceMap,
+    ObstacleLeaf,
+    PointDistanceMap,
+)
 
 SEP = "_"  # expanded names: <leaf>_<body>_<i>[_<object>] (names are C identifiers)
 
@@ -31,6 +40,7 @@ class CollisionGroup:
     obstacles: list[str] = field(default_factory=list)
     nodes: list[str] = field(default_factory=list)
     leaves: list[str] = field(default_factory=list)
+    self_pairs: int = 0  # sphere pairs between bodies (self_collision)
 
     @property
     def pairs(self) -> int:
@@ -38,8 +48,9 @@ class CollisionGroup:
 
     def describe(self) -> str:
         spheres = sum(self.bodies.values())
-        return (f"collision: {spheres} spheres on {len(self.bodies)} bodies x "
-                f"{len(self.obstacles)} objects = {self.pairs} pairs")
+        text = (f"collision: {spheres} spheres on {len(self.bodies)} bodies x "
+                f"{len(self.obstacles)} objects = {self.pairs - self.self_pairs} pairs")
+        return text + (f", {self.self_pairs} self-collision pairs" if self.self_pairs else "")
 
 
 def _names(value, known: dict, smap, path, what: str) -> list[str]:
@@ -70,8 +81,8 @@ def expand_collisions(spec, smap, frames: list[str]):
         path = ("leaves", name)
         group = CollisionGroup(name)
         bodies = _names(lspec.bodies, spec.bodies, smap, (*path, "bodies"), "bodies")
-        group.obstacles = _names(lspec.obstacles, spec.scene, smap, (*path, "obstacles"),
-                                 "objects")
+        group.obstacles = [] if lspec.obstacles == [] else \
+            _names(lspec.obstacles, spec.scene, smap, (*path, "obstacles"), "objects")
         for b in bodies:
             body = spec.bodies[b]
             group.bodies[b] = len(body.spheres)
@@ -91,9 +102,37 @@ def expand_collisions(spec, smap, frames: list[str]):
                 for added in (("nodes", point), *[(k, f"{point}{SEP}{o}") for k in
                                                   ("nodes", "leaves") for o in group.obstacles]):
                     smap.positions.setdefault(added, smap.positions.get(path, (1, 1)))
+        _self_pairs(spec, smap, name, lspec, group, nodes, leaves)
         groups[name] = group
     _check_clashes(spec, smap, groups)
     return nodes, leaves, groups
+
+
+def _self_pairs(spec, smap, name, lspec, group, nodes, leaves) -> None:
+    """Every sphere of body a against every sphere of body b, for each listed pair."""
+    for k, (a, b) in enumerate(lspec.self_collision):
+        where = ("leaves", name, "self_collision", k)
+        bad = [n for n in (a, b) if n not in spec.bodies]
+        if bad or a == b:
+            why = f"unknown body '{bad[0]}'" + did_you_mean(bad[0], spec.bodies) if bad else \
+                f"a body cannot collide with itself ('{a}')"
+            raise SpecError(smap.issue(where, why))
+        for i, sa in enumerate(spec.bodies[a].spheres):
+            for j, sb in enumerate(spec.bodies[b].spheres):
+                pair = f"{name}{SEP}{a}_{i}{SEP}{b}_{j}"
+                if pair in nodes:
+                    raise SpecError(smap.issue(where, f"the pair '{pair}' is listed twice"))
+                nodes[pair] = NodeSpec(parent="root", map=PointDistanceMap(
+                    type="point_distance", frame=spec.bodies[a].link, offset=list(sa.offset),
+                    other_frame=spec.bodies[b].link, other_offset=list(sb.offset),
+                    radius=sa.radius + sb.radius))
+                leaves[pair] = ObstacleLeaf(type="obstacle", node=pair, gain=lspec.gain,
+                                            cutoff=lspec.cutoff, metric=lspec.metric)
+                group.nodes.append(pair)
+                group.leaves.append(pair)
+                group.self_pairs += 1
+                for kind in ("nodes", "leaves"):
+                    smap.positions.setdefault((kind, pair), smap.positions.get(where, (1, 1)))
 
 
 def _check_clashes(spec, smap, groups: dict[str, CollisionGroup]) -> None:

@@ -11,6 +11,7 @@ from .frame_rotation import FrameRotation
 from .joints import JointsSelect
 from .object_distance import ObjectDistance
 from .plane_distance import PlaneDistance
+from .point_distance import PointDistance
 from .sphere_distance import SphereDistance
 
 MAPS: dict[str, type[EdgeMap]] = {
@@ -20,6 +21,7 @@ MAPS: dict[str, type[EdgeMap]] = {
     "sphere_distance": SphereDistance,
     "plane_distance": PlaneDistance,
     "object_distance": ObjectDistance,
+    "point_distance": PointDistance,
     "joints": JointsSelect,
     "affine": Affine,
     "expression": Expression,

@@ -137,6 +137,18 @@ class ObjectDistanceMap(Model):
                                                   "distance (m): the sphere's radius")
 
 
+class PointDistanceMap(Model):
+    """Distance (m) between a point on one URDF frame and a point on another, less
+    ``radius`` (the two spheres' radii together): self-collision pairs."""
+
+    type: Literal["point_distance"]
+    frame: str
+    offset: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+    other_frame: str
+    other_offset: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+    radius: Annotated[float, Field(ge=0)] = 0.0
+
+
 class JointsMap(Model):
     """A subset of the parent's coordinates, by joint name (from root) or index."""
 
@@ -161,7 +173,7 @@ class ExpressionMap(Model):
 
 MapSpec = Annotated[
     FramePointMap | FrameAxisMap | FrameRotationMap | SphereDistanceMap | PlaneDistanceMap
-    | ObjectDistanceMap | JointsMap | AffineMap | ExpressionMap,
+    | ObjectDistanceMap | PointDistanceMap | JointsMap | AffineMap | ExpressionMap,
     Field(discriminator="type"),
 ]
 
@@ -260,8 +272,10 @@ class CollisionLeaf(Model):
     node: Literal["root"] = "root"
     bodies: Literal["all"] | Annotated[list[str], Field(min_length=1)] = Field(
         "all", description="names in the spec's bodies, or all")
-    obstacles: Literal["all"] | Annotated[list[str], Field(min_length=1)] = Field(
-        "all", description="names in the spec's scene, or all")
+    obstacles: Literal["all"] | Annotated[list[str], Field(min_length=0)] = Field(
+        "all", description="names in the spec's scene, or all; [] for none")
+    self_collision: list[Annotated[list[str], Field(min_length=2, max_length=2)]] = Field(
+        default_factory=list, description="pairs of bodies kept apart: [[forearm, hand]]")
     gain: Positive = Field(1.0e-3, description="the barrier's gain (m^2/s)")
     cutoff: Positive = Field(0.1, description="distance (m) beyond which a pair is ignored")
     metric: Positive = 10.0
