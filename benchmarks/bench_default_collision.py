@@ -1,0 +1,77 @@
+"""Benchmark: the hand-designed default of the three Panda tasks, with and without a
+collision leaf, from the task benchmark's novel starts.
+
+The default is each task's spec with its learned leaves removed (attractor, two
+axis attractors, joint limits). "With" adds spheres fitted to the Panda's links 2
+to the fingers (``treespec spheres``) and one collision leaf against every
+scene object. Success as in bench_tasks.py: every goal within 3 cm after 12 s,
+no contact with the scene (coal, the real meshes), joint limits respected.
+
+Usage: python benchmarks/bench_default_collision.py [--tasks inspection,...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from bench_tasks import DURATION, ROOT, TOLERANCE, novel_starts
+
+import treespec
+from treespec.geometry.spheres import bodies_yaml, fit_robot
+from treespec.metrics import success_from
+from treespec.scene import CollisionChecker
+
+TASKS = ("inspection", "placing1", "placing2")
+
+
+def default_text(task: str, bodies: list[str] | None) -> str:
+    """The task's spec without its learned leaves, with a collision leaf if ``bodies``."""
+    text = (ROOT / "tasks" / f"{task}.yaml").read_text()
+    text = "\n".join(line for line in text.splitlines() if "type: learned" not in line)
+    text = re.sub(r"^train:.*?(?=^\S)", "", text, flags=re.S | re.M)
+    if bodies is None:
+        return text + "\n"
+    return text.replace("leaves:\n", "include: [arm.yaml]\nleaves:\n  keep_out: {type: "
+                        f"collision, bodies: [{', '.join(bodies)}]}}\n", 1) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tasks", default=",".join(TASKS))
+    args = ap.parse_args()
+    print(f"# {time.strftime('%Y-%m-%d %H:%M')}, load "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        robot = treespec.load(ROOT / "tasks" / "inspection.yaml").robot
+        fits = [f for f in fit_robot(robot) if f.link not in ("panda_link0", "panda_link1")]
+        (folder / "arm.yaml").write_text(bodies_yaml(fits))
+        links = [f.link for f in fits]
+        print("task        leaf   reached  collision-free  success  compile_s")
+        for task in args.tasks.split(","):
+            base = treespec.load(ROOT / "tasks" / f"{task}.yaml")
+            starts = novel_starts(task, base)
+            checker = CollisionChecker.from_tree(base)
+            for with_leaf in (False, True):
+                spec = folder / f"{task}.yaml"
+                spec.write_text(default_text(task, links if with_leaf else None))
+                t0 = time.perf_counter()
+                tree = treespec.load(spec)
+                policy = tree.compile()
+                seconds = time.perf_counter() - t0
+                outcomes = success_from(policy, tree, starts, DURATION, 0.02, TOLERANCE,
+                                        checker)
+                print(f"{task:11s} {'with' if with_leaf else 'none':5s}  "
+                      f"{np.mean([o.reached for o in outcomes]):7.1f}  "
+                      f"{np.mean([o.collision_free for o in outcomes]):14.1f}  "
+                      f"{np.mean([o.success for o in outcomes]):7.1f}  {seconds:9.1f}")
+
+
+if __name__ == "__main__":
+    main()
