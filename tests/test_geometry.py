@@ -14,6 +14,7 @@ import pytest
 from conftest import central_jacobian, tree_from_text
 
 from treespec import load as treespec_load
+from treespec.errors import SpecError
 from treespec.geometry.objects import SceneObject
 from treespec.params import Value
 from treespec.rollout import rollout
@@ -378,3 +379,12 @@ def test_bad_self_collision_pairs_are_located(pairs, message, runner, tmp_path):
     assert result.exit_code == 2 and message in result.stderr
     line = text.count("\n", 0, text.index(pairs)) + 1
     assert result.stderr.startswith(f"{spec}:{line}:"), result.stderr
+
+
+def test_per_object_cutoffs():
+    text = PANDA.replace("cutoff: 0.1, gain", "cutoff: 0.1, cutoffs: {ball: 0.03}, gain")
+    tree = tree_from_text(text)
+    assert tree.leaves["keep_out_hand_0_ball"].spec.cutoff == 0.03
+    assert tree.leaves["keep_out_hand_0_block"].spec.cutoff == 0.1
+    with pytest.raises(SpecError, match="'bal' is not one of the leaf's obstacles"):
+        tree_from_text(text.replace("{ball: 0.03}", "{bal: 0.03}"))

@@ -83,6 +83,11 @@ def expand_collisions(spec, smap, frames: list[str]):
         bodies = _names(lspec.bodies, spec.bodies, smap, (*path, "bodies"), "bodies")
         group.obstacles = [] if lspec.obstacles == [] else \
             _names(lspec.obstacles, spec.scene, smap, (*path, "obstacles"), "objects")
+        stray = [o for o in lspec.cutoffs if o not in group.obstacles]
+        if stray:
+            raise SpecError(smap.issue((*path, "cutoffs", stray[0]), f"'{stray[0]}' is not "
+                                       "one of the leaf's obstacles" + did_you_mean(
+                                           stray[0], group.obstacles), at_key=True))
         for b in bodies:
             body = spec.bodies[b]
             group.bodies[b] = len(body.spheres)
@@ -96,7 +101,8 @@ def expand_collisions(spec, smap, frames: list[str]):
                     nodes[pair] = NodeSpec(parent=point, map=ObjectDistanceMap(
                         type="object_distance", object=obj, radius=sphere.radius))
                     leaves[pair] = ObstacleLeaf(type="obstacle", node=pair, gain=lspec.gain,
-                                                cutoff=lspec.cutoff, metric=lspec.metric)
+                                                cutoff=lspec.cutoffs.get(obj, lspec.cutoff),
+                                                metric=lspec.metric)
                     group.nodes.append(pair)
                     group.leaves.append(pair)
                 for added in (("nodes", point), *[(k, f"{point}{SEP}{o}") for k in

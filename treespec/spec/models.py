@@ -278,6 +278,9 @@ class CollisionLeaf(Model):
         default_factory=list, description="pairs of bodies kept apart: [[forearm, hand]]")
     gain: Positive = Field(1.0e-3, description="the barrier's gain (m^2/s)")
     cutoff: Positive = Field(0.1, description="distance (m) beyond which a pair is ignored")
+    cutoffs: dict[str, Positive] = Field(default_factory=dict, description="per scene object, "
+                                         "a cutoff (m) instead of cutoff: smaller for an object "
+                                         "a goal lies next to (a support to place on)")
     metric: Positive = 10.0
 
 
