@@ -39,6 +39,8 @@ def test_states_near_barriers_are_counted_with_the_worst_one():
     gap = np.minimum(demo.q[:, 0] + 1, 1 - demo.q[:, 0])
     assert lim.near == int((gap < 0.2).sum()) and abs(lim.worst - 0.05) < 1e-12
     assert "limits: q1" not in hits  # q1 stays at 0, a whole metre from its limits
+    assert "a cutoff of 0.04 would clear them all" in lim.describe()  # 0.8 x 0.05
+    assert "would clear" not in avoid.describe()  # some states are inside: no cutoff helps
     assert list(hits)[0] == "avoid"  # the deepest first
 
 

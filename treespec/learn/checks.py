@@ -29,8 +29,11 @@ class BarrierHit:
     cutoff: float
 
     def describe(self) -> str:
-        return (f"{self.barrier}: {self.near} states within its cutoff {self.cutoff:g}, "
+        text = (f"{self.barrier}: {self.near} states within its cutoff {self.cutoff:g}, "
                 f"{self.inside} inside; nearest {self.worst:.4g} at {self.where}")
+        if self.worst > 0:  # the largest cutoff that leaves every state outside, with room
+            text += f" (a cutoff of {0.8 * self.worst:.3g} would clear them all)"
+        return text
 
 
 def _obstacle_distances(tree):
