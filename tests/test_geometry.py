@@ -388,3 +388,25 @@ def test_per_object_cutoffs():
     assert tree.leaves["keep_out_hand_0_block"].spec.cutoff == 0.1
     with pytest.raises(SpecError, match="'bal' is not one of the leaf's obstacles"):
         tree_from_text(text.replace("{ball: 0.03}", "{bal: 0.03}"))
+
+
+def test_spheres_command_errors(runner, tmp_path):
+    """A URDF without collision geometry, an unknown link, a coverage above 1: exit 2."""
+    from treespec.cli import cli
+
+    bare = tmp_path / "bare.urdf"
+    bare.write_text("<robot name='b'><link name='a'/><link name='b'/><joint name='j' "
+                    "type='revolute'><parent link='a'/><child link='b'/><axis xyz='0 0 1'/>"
+                    "<limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>")
+    for args, message in (([str(bare)], "has no collision geometry"),
+                          (["panda", "--link", "panda_lnk5"], "no collision geometry on "
+                           "panda_lnk5"),
+                          (["panda", "--coverage", "1.5"], "at most 1")):
+        result = runner.invoke(cli, ["spheres", *args])
+        assert result.exit_code == 2, (args, result.output)
+        assert message in result.stderr and "Traceback" not in result.stderr
+    out = tmp_path / "hand.yaml"
+    ok = runner.invoke(cli, ["spheres", "panda", "--link", "panda_hand", "-o", str(out)])
+    assert ok.exit_code == 0 and "panda_hand" in ok.stderr + ok.output
+    assert out.read_text().startswith("# treespec spheres panda") and "link: panda_hand" in \
+        out.read_text()
