@@ -266,12 +266,11 @@ def _joint_axis(jm) -> np.ndarray | None:
     return axis / norm
 
 
-def _mimics(path: Path) -> dict[str, tuple[str, float, float]]:
-    """``<mimic>`` elements of the URDF: joint -> (joint it follows, multiplier, offset)."""
-    import xml.etree.ElementTree as ET
-
+def _mimics(xml) -> dict[str, tuple[str, float, float]]:
+    """``<mimic>`` elements of the URDF (its parsed XML root): joint -> (joint it follows,
+    multiplier, offset)."""
     out = {}
-    for joint in ET.parse(path).getroot().iter("joint"):
+    for joint in xml.iter("joint"):
         mimic = joint.find("mimic")
         if mimic is not None:
             try:
@@ -298,19 +297,20 @@ def _resolve_urdf(spec: UrdfRobotSpec, base_dir: Path, smap: SourceMap) -> tuple
 
 
 def _parse_urdf(path: Path, smap: SourceMap):
-    """Parse with Pinocchio; XML errors first through the standard library (with a line)."""
+    """(Pinocchio's model, the XML root): XML errors first through the standard library
+    (with a line), then Pinocchio's parse."""
     import xml.etree.ElementTree as ET
 
     import pinocchio as pin
 
     try:
-        ET.parse(path)
+        xml = ET.parse(path).getroot()
     except ET.ParseError as exc:
         raise RobotError(smap.issue(("robot", "urdf"), f"the URDF does not parse: {path}: "
                                     f"{exc}")) from None
     with _captured_stderr() as log:
         try:
-            return pin.buildModelFromUrdf(str(path))
+            return pin.buildModelFromUrdf(str(path)), xml
         except Exception as exc:  # pinocchio raises ValueError/RuntimeError with C++ text
             text = str(exc).strip() or type(exc).__name__
             failure = text.splitlines()[0]
@@ -343,8 +343,8 @@ def build_urdf_robot(spec: UrdfRobotSpec, base_dir: Path, smap: SourceMap,
         name, path = _resolve_urdf(spec, base_dir, smap)
     else:
         name, path = spec.urdf if spec.urdf in ROBOTS else Path(spec.urdf).stem, urdf
-    model = _parse_urdf(path, smap)
-    mimics = _mimics(path)
+    model, xml = _parse_urdf(path, smap)
+    mimics = _mimics(xml)
     movable: dict[str, tuple[int, str]] = {}
     for jid in range(1, model.njoints):
         jm = model.joints[jid]
