@@ -163,13 +163,27 @@ def _schedule(opt, config: TrainConfig):
     raise TreespecError(f"unknown lr_schedule '{config.lr_schedule}'; known: constant, cosine")
 
 
-def _weights_file(tree, config, modules, mlp, run: str = "", complete: bool = True,
-                  epoch: int = 0) -> Weights:
-    key = weights_key(tree)
+@dataclass
+class _State:
+    """Where a run is: what a checkpoint holds besides the weights and Adam's moments."""
+
+    run: str
+    key: str  # weights_key of the tree (computed once: it reads the URDF)
+    epoch: int = 0
+    best: float = float("inf")
+    best_epoch: int = 0
+    history: list = field(default_factory=list)
+    lrs: list = field(default_factory=list)
+    schedule: dict | None = None  # the learning-rate schedule's state_dict, when resumed
+    group_lrs: list | None = None  # the optimizer's current rates, when resumed
+
+
+def _weights_file(tree, config, modules, mlp, state: _State) -> Weights:
+    """The weights the modules (or the MLP) hold now, as the run's file."""
     if config.mode == "joint_space":
-        return Weights(mlp_weights(mlp), key, "joint_space", {}, [],
+        return Weights(mlp_weights(mlp), state.key, "joint_space", {}, [],
                        {"joint_names": json.dumps(tree.robot.joint_names),
-                        "hidden": json.dumps(config.hidden)}, run, complete, epoch)
+                        "hidden": json.dumps(config.hidden)}, state.run)
     arrays, leaves = {}, {}
     for k, module in modules.items():
         w = module.weights()
@@ -177,7 +191,7 @@ def _weights_file(tree, config, modules, mlp, run: str = "", complete: bool = Tr
         leaves[k] = {"node": tree.leaves[k].node, "dim": tree.leaves[k].dim,
                      "shapes": {a: list(v.shape) for a, v in w.items()}}
     disabled = [k for k, leaf in tree.leaves.items() if leaf.learnable and k not in modules]
-    return Weights(arrays, key, config.mode, leaves, disabled, {}, run, complete, epoch)
+    return Weights(arrays, state.key, config.mode, leaves, disabled, {}, state.run)
 
 
 def _progress(enabled: bool, total: int):
@@ -191,18 +205,6 @@ def _progress(enabled: bool, total: int):
 
 OUTPUTS = ("weights.safetensors", "checkpoint.safetensors", "loss.csv", "loss.png", "run.json")
 RESUME = "~resume."  # checkpoint tensors that are not weights ('~' is never in a leaf name)
-
-
-@dataclass
-class _State:
-    """Where a run is: what a checkpoint holds besides the best weights."""
-
-    run: str
-    epoch: int = 0
-    best: float = float("inf")
-    best_epoch: int = 0
-    history: list = field(default_factory=list)
-    lrs: list = field(default_factory=list)
 
 
 def _checkpoint(out: Path, best: Weights, state: _State, rng, opt, schedule, modules,
@@ -230,21 +232,21 @@ def _current(modules, mlp) -> dict[str, np.ndarray]:
     return {f"{k}.{a}": v for k, m in modules.items() for a, v in m.weights().items()}
 
 
-def _resume(out: Path, tree, config, rng) -> tuple[_State, dict, dict, Weights]:
+def _resume(out: Path, key: str, config, rng) -> tuple[_State, dict, dict, Weights]:
     """The state, current weights and Adam state of the checkpoint in ``out``."""
     path = out / "checkpoint.safetensors"
     if not path.is_file():
         raise TreespecError(f"--resume: {path} does not exist; train without --resume")
     ckpt = load_weights(path)
-    if ckpt.spec_key != weights_key(tree) or ckpt.mode != config.mode:
+    if ckpt.spec_key != key or ckpt.mode != config.mode:
         raise TreespecError(f"--resume: {path} is a {ckpt.mode} run of another spec; train "
                             "without --resume, or give the spec and mode it was made with")
     try:
         meta = json.loads(ckpt.extra["resume"])
         rng.bit_generator.state = meta["rng"]
-        state = _State(ckpt.run, int(meta["epoch"]), float(meta["best"]),
+        state = _State(ckpt.run, key, int(meta["epoch"]), float(meta["best"]),
                        int(meta["best_epoch"]), [tuple(h) for h in meta["history"]],
-                       list(meta["lrs"]))
+                       list(meta["lrs"]), meta.get("schedule"), meta.get("lr"))
     except (KeyError, ValueError, TypeError):
         raise TreespecError(f"--resume: {path} holds no resume state") from None
     current = {k[len(RESUME) + 2:]: v for k, v in ckpt.arrays.items()
@@ -254,8 +256,7 @@ def _resume(out: Path, tree, config, rng) -> tuple[_State, dict, dict, Weights]:
     best = Weights({k: v for k, v in ckpt.arrays.items() if not k.startswith(RESUME)},
                    ckpt.spec_key, ckpt.mode, ckpt.leaves, ckpt.disabled,
                    {k: v for k, v in ckpt.extra.items() if k != "resume"}, ckpt.run)
-    return state, {**current, "~schedule": meta.get("schedule"), "~lr": meta.get("lr")}, adam, \
-        best
+    return state, current, adam, best
 
 
 def _restore_adam(opt, adam: dict[str, np.ndarray]) -> None:
@@ -276,19 +277,15 @@ def _restore_adam(opt, adam: dict[str, np.ndarray]) -> None:
     opt.load_state_dict(sd)
 
 
-def _clear_outputs(out: Path) -> list[str]:
+def _clear_outputs(out: Path) -> None:
     """Remove a previous run's files, so none of them is taken for this run's."""
-    removed = []
     for name in OUTPUTS:
-        if (out / name).exists():
-            (out / name).unlink()
-            removed.append(name)
-    return removed
+        (out / name).unlink(missing_ok=True)
 
 
-def _write_run(out: Path, run: str, tree, config, status: str, epoch: int) -> None:
-    info = {"run": run, "spec_key": weights_key(tree), "mode": config.mode, "status": status,
-            "epoch": epoch, "time": time.strftime("%Y-%m-%dT%H:%M:%S")}
+def _write_run(out: Path, state: _State, config, status: str) -> None:
+    info = {"run": state.run, "spec_key": state.key, "mode": config.mode, "status": status,
+            "epoch": state.epoch, "time": time.strftime("%Y-%m-%dT%H:%M:%S")}
     tmp = out / ".run.json.part"
     tmp.write_text(json.dumps(info, indent=2) + "\n")
     os.replace(tmp, out / "run.json")
@@ -317,13 +314,13 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
         data = build_training_data(tree, load_spec_demos(tree, demos_path))
     data = data.to(device)
     train_idx, val_idx = _split(len(data), config.validation, rng)  # before a resumed state
-    run = f"{time.strftime('%Y%m%dT%H%M%S')}-{uuid.uuid4().hex[:8]}"
-    state, best_state = _State(run), None
-    current: dict = {}
+    key = weights_key(tree)
+    state = _State(f"{time.strftime('%Y%m%dT%H%M%S')}-{uuid.uuid4().hex[:8]}", key)
+    best_state: Weights | None = None
+    current: dict[str, np.ndarray] = {}
     adam: dict[str, np.ndarray] = {}
     if resume:
-        state, current, adam, best_state = _resume(out, tree, config, rng)
-        run = state.run
+        state, current, adam, best_state = _resume(out, key, config, rng)
     else:
         _clear_outputs(out)
     init = {k: {a[len(k) + 1:]: v for a, v in current.items() if a.startswith(k + ".")}
@@ -340,32 +337,31 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     schedule = _schedule(opt, config)
     if adam:
         _restore_adam(opt, adam)
-    for group, lr in zip(opt.param_groups, current.get("~lr") or [], strict=False):
+    for group, lr in zip(opt.param_groups, state.group_lrs or [], strict=False):
         group["lr"] = lr
-    if schedule is not None and current.get("~schedule"):
-        schedule.load_state_dict(current["~schedule"])
+    if schedule is not None and state.schedule:
+        schedule.load_state_dict(state.schedule)
     objective = _objective(config, tree, modules, mlp)
     step_objective = _compiled(objective) if config.compile else objective
     val_data = data.subset(torch.as_tensor(val_idx if len(val_idx) else train_idx))
     with torch.no_grad():
         initial = float(objective(val_data))
     if best_state is None:
-        best_state = _weights_file(tree, config, modules, mlp, run)
-    _write_run(out, run, tree, config, "running", state.epoch)
+        best_state = _weights_file(tree, config, modules, mlp, state)
+    _write_run(out, state, config, "running")
     try:
         best_state = _epochs(config, data, val_data, train_idx, rng, opt, schedule, objective,
                              step_objective, params, modules, mlp, tree, out, state,
                              best_state)
     except KeyboardInterrupt:
         _checkpoint(out, best_state, state, rng, opt, schedule, modules, mlp)
-        _write_run(out, run, tree, config, "interrupted", state.epoch)
+        _write_run(out, state, config, "interrupted")
         raise
     best_state.complete, best_state.epoch = True, state.best_epoch
     weights_path = save_weights(out / "weights.safetensors", best_state)
-    _write_curve(out, state.history, state.lrs, run)
-    if (out / "checkpoint.safetensors").exists():
-        (out / "checkpoint.safetensors").unlink()
-    _write_run(out, run, tree, config, "complete", state.epoch)
+    _write_curve(out, state.history, state.lrs, state.run)
+    (out / "checkpoint.safetensors").unlink(missing_ok=True)
+    _write_run(out, state, config, "complete")
     return TrainResult(config.mode, weights_path, state.history, state.best_epoch,
                        time.perf_counter() - t_start, len(data), initial, state.lrs)
 
@@ -412,7 +408,7 @@ def _epochs(config, data, val_data, train_idx, rng, opt, schedule, objective, st
             bar.update(task, advance=1, loss=state.history[-1][1], val=val)
             if val < state.best:
                 state.best, state.best_epoch = val, epoch
-                best_state = _weights_file(tree, config, modules, mlp, state.run)
+                best_state = _weights_file(tree, config, modules, mlp, state)
             if epoch % config.checkpoint_every == 0:
                 _checkpoint(out, best_state, state, rng, opt, schedule, modules, mlp)
     return best_state
