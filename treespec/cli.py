@@ -203,9 +203,13 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
                      if tree.source.spec.train.demos else None)
     if path is None:
         raise TreespecError("no demonstrations: give --demos or set train.demos in the spec")
-    _report_barriers(tree, path)
+    from .learn.data import build_training_data
+
+    loaded = _load_demos(tree, path)  # read once: for the report and for training
+    _report_barriers(tree, loaded)
     try:
-        result = run_train(tree, path, out, config, resume=resume)
+        result = run_train(tree, path, out, config, build_training_data(tree, loaded),
+                           resume=resume)
     except KeyboardInterrupt:
         click.echo(f"interrupted: {out / 'checkpoint.safetensors'} holds the best weights so "
                    "far, marked as an unfinished run; continue with --resume", err=True)
@@ -216,11 +220,11 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
     click.echo(f"wrote {result.weights}, {out / 'loss.csv'}")
 
 
-def _report_barriers(tree, path: Path) -> None:
+def _report_barriers(tree, demos) -> None:
     """Say which demonstration states lie inside or near a hand-designed barrier."""
     from .learn.checks import barrier_hits
 
-    hits = barrier_hits(tree, _load_demos(tree, path))
+    hits = barrier_hits(tree, demos)
     if not hits:
         return
     click.echo(f"{len(hits)} hand-designed barriers are active on the demonstrations (their "
