@@ -52,12 +52,13 @@ _default_showwarning = warnings.showwarning
 
 
 class Number(click.ParamType):
-    """A finite float (NaN and infinity refused) with an optional lower bound."""
+    """A finite float (NaN and infinity refused) with optional lower and upper bounds."""
 
     name = "number"
 
-    def __init__(self, low: float | None = None, open_low: bool = True, integer: bool = False):
-        self.low, self.open_low, self.integer = low, open_low, integer
+    def __init__(self, low: float | None = None, open_low: bool = True, integer: bool = False,
+                 high: float | None = None):
+        self.low, self.open_low, self.integer, self.high = low, open_low, integer, high
 
     def convert(self, value, param, ctx):
         if isinstance(value, int | float) and not isinstance(value, bool):
@@ -73,6 +74,8 @@ class Number(click.ParamType):
         if self.low is not None and (number < self.low or (self.open_low and number == self.low)):
             self.fail(f"{value!r} must be {'above' if self.open_low else 'at least'} "
                       f"{self.low:g}", param, ctx)
+        if self.high is not None and number > self.high:
+            self.fail(f"{value!r} must be at most {self.high:g}", param, ctx)
         return number
 
 
@@ -318,7 +321,7 @@ def evaluate_cmd(spec, weights, demos, starts, duration, dt, tolerance, out, no_
               default=None, help="write the bodies: section here (default: print it)")
 @click.option("--overshoot", type=POSITIVE, default=0.02, show_default=True,
               help="how far a sphere may reach outside the geometry (m)")
-@click.option("--coverage", type=Number(0.0), default=0.99, show_default=True,
+@click.option("--coverage", type=Number(0.0, high=1.0), default=0.99, show_default=True,
               help="fraction of the surface the spheres must contain")
 @click.option("--link", "links", multiple=True, help="only these links (repeatable)")
 @click.option("--seed", type=Number(0, open_low=False, integer=True), default=0)
@@ -329,8 +332,6 @@ def spheres(robot: str, out: Path | None, overshoot: float, coverage: float, lin
 
     from .geometry.spheres import bodies_yaml, fit_robot
 
-    if coverage > 1:
-        raise click.BadParameter("at most 1", param_hint="'--coverage'")
     model = _robot_of(robot)
     t0 = time.perf_counter()
     fits = fit_robot(model, overshoot, coverage, list(links) or None, seed)
