@@ -96,18 +96,12 @@ def expand_collisions(spec, smap, frames: list[str]):
                 nodes[point] = NodeSpec(parent="root", map=FramePointMap(
                     type="frame_point", frame=body.link, offset=list(sphere.offset)))
                 group.nodes.append(point)
+                smap.positions.setdefault(("nodes", point), smap.positions.get(path, (1, 1)))
                 for obj in group.obstacles:
-                    pair = f"{point}{SEP}{obj}"
-                    nodes[pair] = NodeSpec(parent=point, map=ObjectDistanceMap(
-                        type="object_distance", object=obj, radius=sphere.radius))
-                    leaves[pair] = ObstacleLeaf(type="obstacle", node=pair, gain=lspec.gain,
-                                                cutoff=lspec.cutoffs.get(obj, lspec.cutoff),
-                                                metric=lspec.metric)
-                    group.nodes.append(pair)
-                    group.leaves.append(pair)
-                for added in (("nodes", point), *[(k, f"{point}{SEP}{o}") for k in
-                                                  ("nodes", "leaves") for o in group.obstacles]):
-                    smap.positions.setdefault(added, smap.positions.get(path, (1, 1)))
+                    _add_barrier(f"{point}{SEP}{obj}", NodeSpec(parent=point, map=ObjectDistanceMap(
+                        type="object_distance", object=obj, radius=sphere.radius)),
+                        lspec.cutoffs.get(obj, lspec.cutoff), lspec, group, nodes, leaves,
+                        smap, path)
         _self_pairs(spec, smap, name, lspec, group, nodes, leaves)
         groups[name] = group
     _check_clashes(spec, smap, groups)
@@ -125,20 +119,27 @@ def _self_pairs(spec, smap, name, lspec, group, nodes, leaves) -> None:
             raise SpecError(smap.issue(where, why))
         for i, sa in enumerate(spec.bodies[a].spheres):
             for j, sb in enumerate(spec.bodies[b].spheres):
-                pair = f"{name}{SEP}{a}_{i}{SEP}{b}_{j}"
-                if pair in nodes:
-                    raise SpecError(smap.issue(where, f"the pair '{pair}' is listed twice"))
-                nodes[pair] = NodeSpec(parent="root", map=PointDistanceMap(
-                    type="point_distance", frame=spec.bodies[a].link, offset=list(sa.offset),
-                    other_frame=spec.bodies[b].link, other_offset=list(sb.offset),
-                    radius=sa.radius + sb.radius))
-                leaves[pair] = ObstacleLeaf(type="obstacle", node=pair, gain=lspec.gain,
-                                            cutoff=lspec.cutoff, metric=lspec.metric)
-                group.nodes.append(pair)
-                group.leaves.append(pair)
+                _add_barrier(f"{name}{SEP}{a}_{i}{SEP}{b}_{j}", NodeSpec(
+                    parent="root", map=PointDistanceMap(
+                        type="point_distance", frame=spec.bodies[a].link, offset=list(sa.offset),
+                        other_frame=spec.bodies[b].link, other_offset=list(sb.offset),
+                        radius=sa.radius + sb.radius)),
+                    lspec.cutoff, lspec, group, nodes, leaves, smap, where)
                 group.self_pairs += 1
-                for kind in ("nodes", "leaves"):
-                    smap.positions.setdefault((kind, pair), smap.positions.get(where, (1, 1)))
+
+
+def _add_barrier(pair: str, node: NodeSpec, cutoff: float, lspec, group: CollisionGroup,
+                 nodes: dict, leaves: dict, smap, where) -> None:
+    """One distance node and its obstacle barrier, located at the collision leaf's ``where``."""
+    if pair in group.nodes:
+        raise SpecError(smap.issue(where, f"the pair '{pair}' is listed twice"))
+    nodes[pair] = node
+    leaves[pair] = ObstacleLeaf(type="obstacle", node=pair, gain=lspec.gain, cutoff=cutoff,
+                                metric=lspec.metric)
+    group.nodes.append(pair)
+    group.leaves.append(pair)
+    for kind in ("nodes", "leaves"):
+        smap.positions.setdefault((kind, pair), smap.positions.get(where, (1, 1)))
 
 
 def _check_clashes(spec, smap, groups: dict[str, CollisionGroup]) -> None:
