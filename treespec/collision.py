@@ -41,6 +41,7 @@ class CollisionGroup:
     nodes: list[str] = field(default_factory=list)
     leaves: list[str] = field(default_factory=list)
     self_pairs: int = 0  # sphere pairs between bodies (self_collision)
+    between: dict[str, str] = field(default_factory=dict)  # leaf -> "<body> / <object>"
 
     @property
     def pairs(self) -> int:
@@ -101,7 +102,7 @@ def expand_collisions(spec, smap, frames: list[str]):
                     _add_barrier(f"{point}{SEP}{obj}", NodeSpec(parent=point, map=ObjectDistanceMap(
                         type="object_distance", object=obj, radius=sphere.radius)),
                         lspec.cutoffs.get(obj, lspec.cutoff), lspec, group, nodes, leaves,
-                        smap, path)
+                        smap, path, f"{b} / {obj}")
         _self_pairs(spec, smap, name, lspec, group, nodes, leaves)
         groups[name] = group
     _check_clashes(spec, smap, groups)
@@ -124,12 +125,12 @@ def _self_pairs(spec, smap, name, lspec, group, nodes, leaves) -> None:
                         type="point_distance", frame=spec.bodies[a].link, offset=list(sa.offset),
                         other_frame=spec.bodies[b].link, other_offset=list(sb.offset),
                         radius=sa.radius + sb.radius)),
-                    lspec.cutoff, lspec, group, nodes, leaves, smap, where)
+                    lspec.cutoff, lspec, group, nodes, leaves, smap, where, f"{a} / {b}")
                 group.self_pairs += 1
 
 
 def _add_barrier(pair: str, node: NodeSpec, cutoff: float, lspec, group: CollisionGroup,
-                 nodes: dict, leaves: dict, smap, where) -> None:
+                 nodes: dict, leaves: dict, smap, where, between: str) -> None:
     """One distance node and its obstacle barrier, located at the collision leaf's ``where``."""
     if pair in group.nodes:
         raise SpecError(smap.issue(where, f"the pair '{pair}' is listed twice"))
@@ -138,6 +139,7 @@ def _add_barrier(pair: str, node: NodeSpec, cutoff: float, lspec, group: Collisi
                                 metric=lspec.metric)
     group.nodes.append(pair)
     group.leaves.append(pair)
+    group.between[pair] = between
     for kind in ("nodes", "leaves"):
         smap.positions.setdefault((kind, pair), smap.positions.get(where, (1, 1)))
 

@@ -59,9 +59,10 @@ def barrier_hits(tree, demos) -> list[BarrierHit]:
     names, cutoffs, f = _obstacle_distances(tree)
     if f is not None:
         D = np.asarray(f.map(len(Q))(Q.T, np.tile(tree.params.defaults[:, None], len(Q))))
-        pair_of = {leaf: (g.leaf, leaf) for g in tree.groups.values() for leaf in g.leaves}
+        pair_of = {leaf: f"{g.leaf}: {between}" for g in tree.groups.values()
+                   for leaf, between in g.between.items()}
         for i, n in enumerate(names):
-            label = _pair_label(tree, *pair_of[n]) if n in pair_of else n
+            label = pair_of.get(n, n)
             rows.setdefault(label, []).append((D[i], cutoffs[i]))
     for name, leaf in tree.leaves.items():
         if leaf.type == "joint_limits":
@@ -78,14 +79,3 @@ def barrier_hits(tree, demos) -> list[BarrierHit]:
             hits.append(BarrierHit(label, int(near.sum()), int((dist <= 0).sum()),
                                    float(dist[k]), where[k], cutoff))
     return sorted(hits, key=lambda h: h.worst)
-
-
-def _pair_label(tree, group: str, leaf: str) -> str:
-    """'<collision leaf>: <body> / <object>' for an expanded pair's obstacle leaf."""
-    g = tree.groups[group]
-    rest = leaf[len(group) + 1:]
-    for body in sorted(g.bodies, key=len, reverse=True):
-        if rest.startswith(body + "_"):
-            obj = rest[len(body) + 1:].split("_", 1)[1]  # drop the sphere's index
-            return f"{group}: {body} / {obj}"
-    return leaf
