@@ -65,7 +65,10 @@ int {fname}_one(const casadi_real *q, const casadi_real *p, casadi_real *out) {{
   return 0;
 }}
 
-/* each state's status in status[k], its output zeroed when not 0; the number that failed */
+/* each state's status in status[k], its output zeroed when not 0; the number that failed.
+ * The loop repeats _one's checks inline (workspace declared once, the shared parameters
+ * checked once); a first version that called _one per state, with branchy checks, measured
+ * 1.09x the unchecked batch (docs/performance.md). */
 long long {fname}_many(const casadi_real *Q, const casadi_real *P, long long p_stride,
                        casadi_real *OUT, long long n, int *status) {{
   const casadi_real *arg[TS_SZ_ARG + 1];

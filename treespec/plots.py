@@ -115,8 +115,8 @@ def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
 def plot_paths(positions: np.ndarray, path: str | Path, demos: list[np.ndarray] | None = None,
                scene=None, title: str = "", pvec: np.ndarray | None = None) -> Path:
     """End-effector paths in 3-D: rollouts (T, N, 3) solid with their starts marked,
-    demonstrations (each (T, 3)) dashed, and the scene: the tree's objects drawn at their
-    pose for ``pvec`` (name -> SceneObject), or centres (name -> (3,)) as crosses."""
+    demonstrations (each (T, 3)) dashed, and the scene: the tree's objects (name ->
+    SceneObject) drawn at their pose for the parameter vector ``pvec``."""
     plt = _pyplot()
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
@@ -126,14 +126,11 @@ def plot_paths(positions: np.ndarray, path: str | Path, demos: list[np.ndarray] 
         p = positions[:, i]
         ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.5)
         ax.scatter(*p[0], marker="o", s=25, color="black")
-    for name, obj in (scene or {}).items():
-        if hasattr(obj, "pose"):
-            from .view import draw_object
+    if scene:
+        from .view import draw_object
 
+        for obj in scene.values():
             draw_object(ax, obj, pvec if pvec is not None else np.zeros(0))
-            continue
-        ax.scatter(*obj, marker="x", s=40, color="red")
-        ax.text(*obj, name, fontsize=7)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
