@@ -23,6 +23,7 @@ import subprocess
 import tempfile
 import textwrap
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -42,10 +43,17 @@ OBJECTS = {
     "ball": "{type: sphere, radius: 0.05, position: [0.3, -0.3, 0.5]}",
     "lamp": "{type: sphere, radius: 0.08, position: [0.1, 0.5, 0.8]}",
 }
+MORE = {  # part 2 only, to reach 500 pairs (and the other two shapes)
+    "pipe": "{type: cylinder, radius: 0.04, length: 0.5, position: [-0.3, 0.4, 0.4], "
+            "rpy: [1.57, 0, 0]}",
+    "rail": "{type: capsule, radius: 0.03, length: 0.6, position: [0.2, -0.5, 0.2], "
+            "rpy: [0, 1.57, 0]}",
+}
+ALL = {**OBJECTS, **MORE}
 
 
 def spec_text(bodies: list[str], objects: list[str]) -> str:
-    scene = "\n".join(f"  {n}: {OBJECTS[n]}" for n in objects)
+    scene = "\n".join(f"  {n}: {ALL[n]}" for n in objects)
     return textwrap.dedent("""
         treespec: 1
         name: scene
@@ -78,7 +86,7 @@ def build(folder: Path, text: str) -> dict:
                    check=True, capture_output=True)
     gcc = time.perf_counter() - t1
     size = sum(f.stat().st_size for f in result.files if f.suffix == ".c")
-    return {"pairs": tree.groups["keep_out"].pairs, "graph_s": graph, "gcc_s": gcc,
+    return {"pairs": len(tree.groups["keep_out"].pairs), "graph_s": graph, "gcc_s": gcc,
             "c_kb": size / 1024, "binary": folder / "bench", "tree": tree}
 
 
@@ -95,7 +103,7 @@ def call_ns(binary: Path, rounds: int = 30) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--max-pairs", type=int, default=200)
+    ap.add_argument("--max-pairs", type=int, default=500)
     args = ap.parse_args()
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"# {platform.machine()} {platform.processor()}, {os.cpu_count()} cores, "
@@ -107,7 +115,10 @@ def main() -> None:
     moving = [f for f in fits if f.link not in ("panda_link0", "panda_link1")]
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        (folder / "arm.yaml").write_text(bodies_yaml(moving))
+        os.environ["TREESPEC_CACHE"] = str(folder / "cache")  # every C build counted, cold
+        probe = replace(moving[-1], link=moving[-1].link, spheres=moving[-1].spheres[:1])
+        (folder / "arm.yaml").write_text(bodies_yaml(moving) + bodies_yaml(
+            [probe]).split("bodies:\n", 1)[1].replace(f"  {probe.link}:", "  probe:", 1))
         links = [f.link for f in moving]
         full = build(folder, spec_text(links, list(OBJECTS)))
         ns = call_ns(full["binary"])
@@ -122,7 +133,8 @@ def main() -> None:
         rows = []
         sphere_list = [(f.link, len(f.spheres)) for f in moving]
         for target in (1, 10, 30, 100, args.max_pairs):
-            bodies, objs, count = _subset(sphere_list, target)
+            bodies, objs, count = _subset(sphere_list, target) if target > 1 else \
+                (["probe"], ["shelf"], 1)
             r = build(folder, spec_text(bodies, objs))
             r["ns"] = call_ns(r["binary"], 10)
             rows.append(r)
@@ -145,7 +157,7 @@ def _time(policy, q, n: int = 50) -> float:
 
 def _subset(spheres: list[tuple[str, int]], target: int):
     """Bodies and objects giving about ``target`` pairs (objects first, then bodies)."""
-    names = list(OBJECTS)
+    names = list(ALL)
     for n_obj in range(1, len(names) + 1):
         bodies, total = [], 0
         for link, n in spheres:

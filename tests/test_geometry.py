@@ -14,7 +14,7 @@ import pytest
 from conftest import central_jacobian, tree_from_text
 
 from treespec import load as treespec_load
-from treespec.errors import SpecError
+from treespec.errors import SpecError, TreespecError
 from treespec.geometry.objects import SceneObject
 from treespec.params import Value
 from treespec.rollout import rollout
@@ -148,25 +148,61 @@ PANDA = textwrap.dedent("""
     """)
 
 
-def test_collision_leaf_expands_into_one_barrier_per_pair():
+def pair_distance(policy, name: str, q, **params):
+    """The signed distance of one collision pair and its Jacobian (1 x dof)."""
+    d, J = policy.distances("keep_out", q, **params)
+    k = policy.pair_names("keep_out").index(name)
+    return d[k], J[k:k + 1]
+
+
+def test_collision_leaf_is_one_node_and_one_barrier_per_pair():
     tree = tree_from_text(PANDA)
     group = tree.groups["keep_out"]
     assert group.bodies == {"hand": 3, "wrist": 1, "forearm": 2}
-    assert group.obstacles == ["block", "ball"] and group.pairs == 12
-    assert sum(leaf.type == "obstacle" for leaf in tree.leaves.values()) == 12
+    assert group.obstacles == ["block", "ball"] and len(group.pairs) == 12
+    assert tree.nodes["keep_out"].dim == 18 and len(tree.nodes) == 3  # root, tip, the centres
     summary = tree.summary()
     assert "6 spheres on 3 bodies x 2 objects = 12 pairs" in summary
-    assert "keep_out_hand_0_block" not in summary  # counts, not every node
+    assert "hand_0_block" not in summary  # counts, not every pair
     policy = tree.compile(native=False)
+    assert len(policy.pair_names("keep_out")) == 12
     q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
-    d, _ = policy.task("keep_out_hand_0_block", q)
-    z, _ = policy.task("keep_out_hand_0", q)
+    d, _ = pair_distance(policy, "hand_0_block", q)
+    z, _ = policy.task("keep_out", q)
     box_at = np.array([0.55, 0.0, 0.35])
-    local = np.abs(z - box_at) - np.array([0.05, 0.05, 0.15])
+    local = np.abs(z[:3] - box_at) - np.array([0.05, 0.05, 0.15])
     expected = np.linalg.norm(np.maximum(local, 0)) + min(local.max(), 0) - 0.07
-    assert d[0] == pytest.approx(expected, abs=1e-12)
-    moved, _ = policy.task("keep_out_hand_0_block", q, box_at=[0.55, 0.1, 0.35])
-    assert moved[0] != d[0]  # the box's pose is a runtime parameter
+    assert d == pytest.approx(expected, abs=1e-12)
+    moved, _ = pair_distance(policy, "hand_0_block", q, box_at=[0.55, 0.1, 0.35])
+    assert moved != d  # the box's pose is a runtime parameter
+    with pytest.raises(TreespecError, match="'reach' is not a collision leaf"):
+        policy.pair_names("reach")
+
+
+def test_collision_leaf_is_an_obstacle_leaf_per_pair(rng):
+    """The leaf's root terms equal a brute-force sum over its pairs of the obstacle
+    barrier at the pair's distance, pulled back with the distance's Jacobian."""
+    from treespec.leaves.barrier import barrier_potential, barrier_weight
+
+    tree = tree_from_text(PANDA)
+    policy = tree.compile(native=False)
+    group = tree.groups["keep_out"]
+    d_ = ca.SX.sym("d")
+    checked = 0
+    for q in rng.uniform(-0.4, 0.4, (20, 7)) + np.array([0.0, 0.3, 0.0, -2.0, 0.0, 2.3, 0.785]):
+        d, J = policy.distances("keep_out", q)
+        p_want, M_want = np.zeros(7), np.zeros((7, 7))
+        for k, pair in enumerate(group.pairs):
+            phi = barrier_potential(d_, 1e-3, pair.cutoff)
+            f = ca.Function("b", [d_], [ca.gradient(phi, d_), 10.0 * barrier_weight(d_, pair.cutoff)])
+            dphi, w = (float(v) for v in f(d[k]))
+            p_want -= dphi * J[k]
+            M_want += w * np.outer(J[k], J[k])
+            checked += d[k] < pair.cutoff
+        p, M = policy.leaf("keep_out", q)
+        assert np.abs(p - p_want).max() <= 1e-9 * max(1.0, np.abs(p_want).max())
+        assert np.abs(M - M_want).max() <= 1e-9 * max(1.0, np.abs(M_want).max())
+    assert checked >= 10  # enough pairs within their cutoff to mean something
 
 
 @pytest.fixture(scope="module")
@@ -277,9 +313,9 @@ BAD = {  # change of the Panda spec, the text the error points at, the message
                  "finite number"),
     "no_spheres": (("spheres: [{offset: [0, 0, 0.0], radius: 0.07}]", "spheres: []"),
                    "[]}", "at least 1 item"),
-    "name_clash": (("  limits: {node: root, type: joint_limits}", "  limits: {node: root, "
-                    "type: joint_limits}\n  keep_out_wrist_0: {node: root, type: posture}"),
-                   "{type: collision", "which the spec already uses"),
+    "name_clash": (("nodes:\n", "nodes:\n  keep_out: {parent: root, map: {type: frame_point, "
+                    "frame: panda_hand}}\n"), "keep_out: {type: collision",
+                   "which the spec already uses"),
     "pose_size": (("box_at: [0.55, 0.0, 0.35]", "box_at: [0.55, 0.0]"), "$box_at",
                   "must have 3 entries"),
 }
@@ -314,10 +350,10 @@ def test_a_start_inside_an_obstacle_gets_a_finite_velocity_that_points_out():
     q = np.array([0.0, 0.3, 0.0, -2.0, 0.0, 2.3, 0.785])
     for native in (True, False):
         policy = tree.compile(native=native)
-        centre, _ = policy.task("keep_out_hand_0", q)
+        centre = policy.task("keep_out", q)[0][:3]
         at = centre + np.array([0.01, 0.0, 0.0])
-        d0, J = policy.task("keep_out_hand_0_block", q, box_at=at)
-        assert d0[0] < -0.05  # the sphere's centre is inside the block
+        d0, J = pair_distance(policy, "hand_0_block", q, box_at=at)
+        assert d0 < -0.05  # the sphere's centre is inside the block
         qd = policy(q, box_at=at)
         assert np.isfinite(qd).all()
         assert (J @ qd).item() > 0
@@ -347,7 +383,7 @@ def test_self_collision_pairs_measure_sphere_distances():
     text = PANDA.replace("obstacles: all,", "obstacles: [], self_collision: [[forearm, hand]],")
     tree = tree_from_text(text)
     group = tree.groups["keep_out"]
-    assert group.self_pairs == 2 * 3 and group.pairs == 6
+    assert group.self_pairs == 2 * 3 and len(group.pairs) == 6
     assert "6 self-collision pairs" in tree.summary()
     policy = tree.compile(native=False)
     model, data = tree.robot.model, tree.robot.model.createData()
@@ -359,11 +395,12 @@ def test_self_collision_pairs_measure_sphere_distances():
             for j, sb in enumerate(spec.bodies["hand"].spheres):
                 ca_ = data.oMf[tree.robot.frame_id("panda_link5")].act(np.array(sa.offset))
                 cb = data.oMf[tree.robot.frame_id("panda_hand")].act(np.array(sb.offset))
-                name = f"keep_out_forearm_{i}_hand_{j}"
-                d, J = policy.task(name, q)
-                assert d[0] == pytest.approx(np.linalg.norm(ca_ - cb) - sa.radius - sb.radius,
-                                             abs=1e-12)
-                fd = central_jacobian(lambda x, n=name: policy.task(n, x)[0], q)
+                name = f"forearm_{i}_hand_{j}"
+                d, J = pair_distance(policy, name, q)
+                assert d == pytest.approx(np.linalg.norm(ca_ - cb) - sa.radius - sb.radius,
+                                          abs=1e-12)
+                fd = central_jacobian(lambda x, n=name: np.atleast_1d(
+                    pair_distance(policy, n, x)[0]), q)
                 assert np.abs(J - fd).max() <= 1e-6
 
 
@@ -384,8 +421,9 @@ def test_bad_self_collision_pairs_are_located(pairs, message, runner, tmp_path):
 def test_per_object_cutoffs():
     text = PANDA.replace("cutoff: 0.1, gain", "cutoff: 0.1, cutoffs: {ball: 0.03}, gain")
     tree = tree_from_text(text)
-    assert tree.leaves["keep_out_hand_0_ball"].spec.cutoff == 0.03
-    assert tree.leaves["keep_out_hand_0_block"].spec.cutoff == 0.1
+    cutoffs = {p.name(tree.groups["keep_out"].spheres): p.cutoff
+               for p in tree.groups["keep_out"].pairs}
+    assert cutoffs["hand_0_ball"] == 0.03 and cutoffs["hand_0_block"] == 0.1
     with pytest.raises(SpecError, match="'bal' is not one of the leaf's obstacles"):
         tree_from_text(text.replace("{ball: 0.03}", "{bal: 0.03}"))
 

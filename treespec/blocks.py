@@ -49,14 +49,14 @@ def _chain(tree: Tree, node: str, stop: str) -> list[str]:
     return out
 
 
-def partition(tree: Tree, size: int = LEAVES_PER_BLOCK) -> list[list[str]]:
+def partition(tree: Tree, size: int = LEAVES_PER_BLOCK, skip=()) -> list[list[str]]:
     """Leaves in tree order (anchors' subtrees together), in groups of at most ``size``.
 
     Each learned leaf is a group of its own (an MX block: its code is loops over
     its weights, not unrolled).
     """
     order = {n: i for i, n in enumerate(tree.nodes)}
-    leaves = sorted(tree.leaves, key=lambda k: (order[anchor(tree, tree.leaves[k].node)],
+    leaves = sorted((k for k in tree.leaves if k not in skip), key=lambda k: (order[anchor(tree, tree.leaves[k].node)],
                                                 order[tree.leaves[k].node]))
     fixed = [k for k in leaves if not tree.leaves[k].learnable]
     groups = [fixed[i:i + size] for i in range(0, len(fixed), size)]
@@ -110,26 +110,37 @@ def _block(tree: Tree, index: int, leaves: list[str], anchors: list[str],
 
 
 def deploy_functions(tree: Tree, size: int = LEAVES_PER_BLOCK,
-                     leaf_functions: dict[str, ca.Function] | None = None
+                     leaf_functions: dict[str, ca.Function] | None = None,
+                     collision_functions: dict[str, ca.Function] | None = None
                      ) -> dict[str, ca.Function]:
     """MX ``c_policy`` (q, params) -> qd and ``c_potential`` (q, params) -> Phi_r.
 
-    ``leaf_functions`` replace the MX code of learned leaves (see learned_c.py).
+    ``leaf_functions`` replace the MX code of learned leaves (see learned_c.py);
+    ``collision_functions`` the SX code of collision leaves: each is called on the
+    frames of its links, which the kinematics function adds to its outputs
+    (collision_c.py).
     """
-    groups = partition(tree, size)
+    from .collision_c import link_frames
+
+    kernels = collision_functions or {}
+    groups = partition(tree, size, skip=kernels)
     anchors = sorted({a for g in groups for k in g
                       if (a := anchor(tree, tree.leaves[k].node)) != "root"},
                      key=list(tree.nodes).index)
-    kin = kinematics_function(tree, anchors)
+    extra = [lambda kin, P, k=k: link_frames(tree.leaves[k], kin) for k in kernels]
+    kin = kinematics_function(tree, anchors, extra)
     dof = tree.robot.dof
     q = ca.MX.sym("q", dof)
     P = ca.MX.sym("params", tree.params.size)
     kz: list[ca.MX] = []
-    if anchors:
+    if anchors or kernels:
         called = kin(q, P)
         kz = [called] if isinstance(called, ca.MX) else list(called)
     frames = {c: (kz[2 * i], kz[2 * i + 1]) for i, c in enumerate(anchors)}
     p_r, M_r, phi = ca.MX.zeros(dof), ca.MX.zeros(dof, dof), ca.MX(0)
+    for i, k in enumerate(kernels):
+        pk, Mk, phik = kernels[k](kz[2 * len(anchors) + i], P)
+        p_r, M_r, phi = p_r + pk, M_r + Mk, phi + phik
     for b, group in enumerate(groups):
         used = [c for c in anchors if any(anchor(tree, tree.leaves[k].node) == c for k in group)]
         f = _block(tree, b, group, used, leaf_functions or {})
@@ -143,6 +154,6 @@ def deploy_functions(tree: Tree, size: int = LEAVES_PER_BLOCK,
         "c_potential": ca.Function(f"{tree.name}_casadi_potential", [q, P], [phi],
                                    ["q", "params"], ["phi"]),
     }
-    if len(groups) <= 1 and not has_learned(tree):  # one straight-line SX function: inline calls
+    if len(groups) <= 1 and not has_learned(tree) and not kernels:  # one straight-line SX function: inline calls
         out = {role: f.expand() for role, f in out.items()}
     return out

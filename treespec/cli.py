@@ -126,20 +126,11 @@ def info(spec: Path) -> None:
     tree = load(spec)
     click.echo(tree.summary())
     table = Table("function", "instructions", "inputs", "outputs", title="compiled functions")
-    grouped = {f"task_{n}": g for g in tree.groups.values() for n in g.nodes}
-    grouped.update({f"leaf_{n}": g for g in tree.groups.values() for n in g.leaves})
-    counts: dict[str, list[int]] = {g: [0, 0] for g in tree.groups}
-    for role, f in compile_functions(tree).all().items():
-        if role in grouped:  # a collision leaf's functions: one row for all of them
-            counts[grouped[role].leaf][0] += 1
-            counts[grouped[role].leaf][1] += f.n_instructions()
-            continue
+    for f in compile_functions(tree).values():
         shapes = [f"{f.size1_out(i)}x{f.size2_out(i)}" for i in range(f.n_out())]
         table.add_row(f.name(), str(f.n_instructions()),
                       ", ".join(f"{f.name_in(i)}[{f.numel_in(i)}]" for i in range(f.n_in())),
                       ", ".join(shapes))
-    for g, (n, instructions) in counts.items():
-        table.add_row(f"{g}: {n} task and leaf functions", str(instructions), "q, params", "")
     Console(width=120).print(table)
 
 

@@ -1,17 +1,17 @@
 """The ``collision`` leaf: robot bodies kept off scene objects, written as one line.
 
-``expand_collisions`` turns each collision leaf of a spec into the plain tree it
-stands for, before the semantic pass builds it:
+``expand_collisions`` resolves each collision leaf of a spec into what it stands
+for: the spheres of its bodies (link, offset, radius) and the list of pairs,
 
-    <leaf>_<body>_<i>            frame_point: sphere i of the body, on its link
-    <leaf>_<body>_<i>_<obj>      object_distance: signed distance to the object less
-                                 the sphere's radius, with an obstacle barrier on it
-    <leaf>_<a>_<i>_<b>_<j>       point_distance: sphere i of body a to sphere j of body b
-                                 (``self_collision`` pairs), with a barrier too
+    (sphere i, scene object)       signed distance to the object less the radius
+    (sphere i of a, sphere j of b)  for each ``self_collision`` pair of bodies
 
-so every (sphere, object) pair has its own barrier (gain, cutoff, metric from
-the leaf). The groups it returns let summaries and drawings show counts per
-body and object instead of hundreds of nodes.
+each with an obstacle barrier (gain, cutoff and metric from the leaf, a cutoff
+per object where ``cutoffs`` gives one). The tree holds the result as one node,
+``<leaf>``: the stacked sphere centres (3 per sphere, from the kinematics), and
+one leaf on it (:mod:`treespec.leaves.collision`) that evaluates every pair, so
+hundreds of pairs are two entries of the tree, not hundreds of nodes, and the
+compiled C evaluates them in loops (:mod:`treespec.collision_c`).
 """
 
 from __future__ import annotations
@@ -19,38 +19,63 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .errors import SpecError, did_you_mean
-from .spec.models import (
-    CollisionLeaf,
-    FramePointMap,
-    NodeSpec,
-    ObjectDistanceMap,
-    ObstacleLeaf,
-    PointDistanceMap,
-)
+from .spec.models import CollisionLeaf
 
-SEP = "_"  # expanded names: <leaf>_<body>_<i>[_<object>] (names are C identifiers)
+
+@dataclass(frozen=True)
+class Sphere:
+    body: str
+    index: int  # within the body
+    link: str
+    offset: tuple[float, float, float]
+    radius: float
+
+
+@dataclass(frozen=True)
+class Pair:
+    """One barrier: sphere ``a`` against a scene object (``obj``) or sphere ``b``."""
+
+    a: int  # index into CollisionGroup.spheres
+    obj: str | None
+    b: int | None
+    radius: float  # subtracted from the centre distance (the spheres' radii)
+    cutoff: float
+
+    def label(self, spheres: list[Sphere]) -> str:
+        sa = spheres[self.a]
+        other = self.obj if self.obj is not None else spheres[self.b].body  # type: ignore[index]
+        return f"{sa.body} / {other}"
+
+    def name(self, spheres: list[Sphere]) -> str:
+        sa = spheres[self.a]
+        if self.obj is not None:
+            return f"{sa.body}_{sa.index}_{self.obj}"
+        sb = spheres[self.b]  # type: ignore[index]
+        return f"{sa.body}_{sa.index}_{sb.body}_{sb.index}"
 
 
 @dataclass
 class CollisionGroup:
-    """What one collision leaf expanded into."""
+    """What one collision leaf stands for."""
 
     leaf: str
+    spec: CollisionLeaf
     bodies: dict[str, int] = field(default_factory=dict)  # body -> number of spheres
     obstacles: list[str] = field(default_factory=list)
-    nodes: list[str] = field(default_factory=list)
-    leaves: list[str] = field(default_factory=list)
-    self_pairs: int = 0  # sphere pairs between bodies (self_collision)
-    between: dict[str, str] = field(default_factory=dict)  # leaf -> "<body> / <object>"
+    spheres: list[Sphere] = field(default_factory=list)
+    pairs: list[Pair] = field(default_factory=list)
 
     @property
-    def pairs(self) -> int:
-        return len(self.leaves)
+    def node(self) -> str:
+        return self.leaf  # the node of the stacked sphere centres has the leaf's name
+
+    @property
+    def self_pairs(self) -> int:
+        return sum(p.obj is None for p in self.pairs)
 
     def describe(self) -> str:
-        spheres = sum(self.bodies.values())
-        text = (f"collision: {spheres} spheres on {len(self.bodies)} bodies x "
-                f"{len(self.obstacles)} objects = {self.pairs - self.self_pairs} pairs")
+        text = (f"collision: {len(self.spheres)} spheres on {len(self.bodies)} bodies x "
+                f"{len(self.obstacles)} objects = {len(self.pairs) - self.self_pairs} pairs")
         return text + (f", {self.self_pairs} self-collision pairs" if self.self_pairs else "")
 
 
@@ -66,21 +91,23 @@ def _names(value, known: dict, smap, path, what: str) -> list[str]:
     return list(dict.fromkeys(value))
 
 
-def expand_collisions(spec, smap, frames: list[str]):
-    """(nodes, leaves, groups): the spec's nodes and leaves with every collision leaf
-    replaced by the nodes and obstacle leaves it stands for."""
+def expand_collisions(spec, smap, frames: list[str]) -> dict[str, CollisionGroup]:
+    """The spheres and pairs of every collision leaf of ``spec``, checked."""
     issues = [smap.issue(("bodies", b, "link"), f"unknown link '{body.link}'"
                          + did_you_mean(body.link, frames))
               for b, body in spec.bodies.items() if body.link not in frames]
     if issues:
         raise SpecError(issues)
-    nodes, leaves, groups = dict(spec.nodes), {}, {}
+    groups = {}
     for name, lspec in spec.leaves.items():
         if not isinstance(lspec, CollisionLeaf):
-            leaves[name] = lspec
             continue
         path = ("leaves", name)
-        group = CollisionGroup(name)
+        if name in spec.nodes:
+            raise SpecError(smap.issue(path, f"collision leaf '{name}' adds a node of its "
+                                       "name, which the spec already uses; rename one of them",
+                                       at_key=True))
+        group = CollisionGroup(name, lspec)
         bodies = _names(lspec.bodies, spec.bodies, smap, (*path, "bodies"), "bodies")
         group.obstacles = [] if lspec.obstacles == [] else \
             _names(lspec.obstacles, spec.scene, smap, (*path, "obstacles"), "objects")
@@ -89,28 +116,25 @@ def expand_collisions(spec, smap, frames: list[str]):
             raise SpecError(smap.issue((*path, "cutoffs", stray[0]), f"'{stray[0]}' is not "
                                        "one of the leaf's obstacles" + did_you_mean(
                                            stray[0], group.obstacles), at_key=True))
+        first: dict[str, int] = {}
         for b in bodies:
             body = spec.bodies[b]
             group.bodies[b] = len(body.spheres)
-            for i, sphere in enumerate(body.spheres):
-                point = f"{name}{SEP}{b}_{i}"
-                nodes[point] = NodeSpec(parent="root", map=FramePointMap(
-                    type="frame_point", frame=body.link, offset=list(sphere.offset)))
-                group.nodes.append(point)
-                smap.positions.setdefault(("nodes", point), smap.positions.get(path, (1, 1)))
-                for obj in group.obstacles:
-                    _add_barrier(f"{point}{SEP}{obj}", NodeSpec(parent=point, map=ObjectDistanceMap(
-                        type="object_distance", object=obj, radius=sphere.radius)),
-                        lspec.cutoffs.get(obj, lspec.cutoff), lspec, group, nodes, leaves,
-                        smap, path, f"{b} / {obj}")
-        _self_pairs(spec, smap, name, lspec, group, nodes, leaves)
+            first[b] = len(group.spheres)
+            for i, s in enumerate(body.spheres):
+                group.spheres.append(Sphere(b, i, body.link, tuple(s.offset), s.radius))
+        for obj in group.obstacles:
+            cutoff = lspec.cutoffs.get(obj, lspec.cutoff)
+            group.pairs += [Pair(k, obj, None, s.radius, cutoff)
+                            for k, s in enumerate(group.spheres)]
+        _self_pairs(spec, smap, name, lspec, group, first)
         groups[name] = group
-    _check_clashes(spec, smap, groups)
-    return nodes, leaves, groups
+    return groups
 
 
-def _self_pairs(spec, smap, name, lspec, group, nodes, leaves) -> None:
+def _self_pairs(spec, smap, name, lspec, group: CollisionGroup, first: dict[str, int]) -> None:
     """Every sphere of body a against every sphere of body b, for each listed pair."""
+    seen: set[frozenset] = set()
     for k, (a, b) in enumerate(lspec.self_collision):
         where = ("leaves", name, "self_collision", k)
         bad = [n for n in (a, b) if n not in spec.bodies]
@@ -118,44 +142,17 @@ def _self_pairs(spec, smap, name, lspec, group, nodes, leaves) -> None:
             why = f"unknown body '{bad[0]}'" + did_you_mean(bad[0], spec.bodies) if bad else \
                 f"a body cannot collide with itself ('{a}')"
             raise SpecError(smap.issue(where, why))
-        for i, sa in enumerate(spec.bodies[a].spheres):
-            for j, sb in enumerate(spec.bodies[b].spheres):
-                _add_barrier(f"{name}{SEP}{a}_{i}{SEP}{b}_{j}", NodeSpec(
-                    parent="root", map=PointDistanceMap(
-                        type="point_distance", frame=spec.bodies[a].link, offset=list(sa.offset),
-                        other_frame=spec.bodies[b].link, other_offset=list(sb.offset),
-                        radius=sa.radius + sb.radius)),
-                    lspec.cutoff, lspec, group, nodes, leaves, smap, where, f"{a} / {b}")
-                group.self_pairs += 1
-
-
-def _add_barrier(pair: str, node: NodeSpec, cutoff: float, lspec, group: CollisionGroup,
-                 nodes: dict, leaves: dict, smap, where, between: str) -> None:
-    """One distance node and its obstacle barrier, located at the collision leaf's ``where``."""
-    if pair in group.nodes:
-        raise SpecError(smap.issue(where, f"the pair '{pair}' is listed twice"))
-    nodes[pair] = node
-    leaves[pair] = ObstacleLeaf(type="obstacle", node=pair, gain=lspec.gain, cutoff=cutoff,
-                                metric=lspec.metric)
-    group.nodes.append(pair)
-    group.leaves.append(pair)
-    group.between[pair] = between
-    for kind in ("nodes", "leaves"):
-        smap.positions.setdefault((kind, pair), smap.positions.get(where, (1, 1)))
-
-
-def _check_clashes(spec, smap, groups: dict[str, CollisionGroup]) -> None:
-    """A name the expansion adds must not be one the spec already uses."""
-    taken = {**{n: ("nodes", n) for n in spec.nodes}, **{n: ("leaves", n) for n in spec.leaves}}
-    issues = []
-    added: dict[str, str] = {}
-    for g in groups.values():
-        for n in [*g.nodes, *g.leaves]:
-            where = taken.get(n) or (added.get(n) if n in added and added[n] != g.leaf else None)
-            if where:
-                issues.append(smap.issue(("leaves", g.leaf), f"collision leaf '{g.leaf}' adds "
-                                         f"a node or leaf named '{n}', which the spec already "
-                                         "uses; rename one of them"))
-            added.setdefault(n, g.leaf)
-    if issues:
-        raise SpecError(issues[:5])
+        for n in (a, b):  # a body kept off another one only: its spheres, no object pairs
+            if n not in first:
+                first[n] = len(group.spheres)
+                group.bodies[n] = len(spec.bodies[n].spheres)
+                group.spheres += [Sphere(n, i, spec.bodies[n].link, tuple(s.offset), s.radius)
+                                  for i, s in enumerate(spec.bodies[n].spheres)]
+        if frozenset((a, b)) in seen:
+            raise SpecError(smap.issue(where, f"the pair [{a}, {b}] is listed twice"))
+        seen.add(frozenset((a, b)))
+        for i in range(group.bodies[a]):
+            for j in range(group.bodies[b]):
+                sa, sb = group.spheres[first[a] + i], group.spheres[first[b] + j]
+                group.pairs.append(Pair(first[a] + i, None, first[b] + j,
+                                        sa.radius + sb.radius, lspec.cutoff))

@@ -12,6 +12,8 @@ and the resolve is an explicit Cholesky solve of (M_r + eps_r I) qd = p_r.
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,8 +62,11 @@ def frame_nodes(tree: Tree) -> list[str]:
     return [n.name for n in tree.task_nodes() if n.edge.from_config]
 
 
-def kinematics_function(tree: Tree, frames: list[str]) -> ca.Function:
-    """SX (q, params) -> z_c, J_c (dense) for the given frame nodes: one shared chain."""
+def kinematics_function(tree: Tree, frames: list[str], extra=()) -> ca.Function:
+    """SX (q, params) -> z_c, J_c (dense) for the given frame nodes: one shared chain.
+
+    ``extra``: functions (kinematics, P) -> SX whose values follow, on the same chain.
+    """
     q = ca.SX.sym("q", tree.robot.dof)
     P = ca.SX.sym("params", tree.params.size)
     kin = tree.robot.kinematics(q)
@@ -69,6 +74,7 @@ def kinematics_function(tree: Tree, frames: list[str]) -> ca.Function:
     for c in frames:
         z, J = tree.nodes[c].edge.forward_config(kin, P)
         outs += [z, ca.densify(J)]
+    outs += [ca.densify(f(kin, P)) for f in extra]
     return ca.Function(f"{tree.name}_kin", [q, P], outs, SX_OPTS)
 
 
@@ -156,46 +162,82 @@ def training_function(tree: Tree) -> ca.Function:
     return ca.Function(f"{tree.name}_training", [g.q, g.P], outs, SX_OPTS)
 
 
-@dataclass
-class CompiledFunctions:
-    """CasADi Functions of a compiled tree, each named ``<policy>_<what>``."""
+class FunctionTable(Mapping):
+    """CasADi Functions of a compiled tree by role (``policy``, ``terms``, ``potential``,
+    ``task_<node>``, ``leaf_<leaf>``, ``distances_<collision leaf>``, ``c_policy``,
+    ``c_potential``), each named ``<policy>_<role>``.
 
-    policy: ca.Function  # (q, params) -> qd
-    terms: ca.Function  # (q, params) -> (M_r, p_r)
-    potential: ca.Function  # (q, params) -> Phi_r
-    tasks: dict[str, ca.Function]  # node -> (q, params) -> (z, J)
-    leaves: dict[str, ca.Function]  # leaf -> (q, params) -> (p, M) pulled back to the root
-    deploy: dict[str, ca.Function]  # c_policy, c_potential: bounded SX blocks in MX (blocks.py)
+    A Function is built when it is first looked up (CasADi's common-subexpression pass
+    over a large tree takes seconds, and a policy that runs as C needs few of them);
+    the tree's graph is built once, for the first of them.
+    """
 
-    def all(self) -> dict[str, ca.Function]:
-        out = {"policy": self.policy, "terms": self.terms, "potential": self.potential}
-        out.update({f"task_{n}": f for n, f in self.tasks.items()})
-        out.update({f"leaf_{n}": f for n, f in self.leaves.items()})
-        out.update(self.deploy)
-        return out
+    def __init__(self, tree: Tree):
+        self._tree = tree
+        self._graph: Graph | None = None
+        self._jacobians: dict | None = None
+        self._built: dict[str, ca.Function] = {}
+        self._lock = threading.Lock()
+        roles = ["policy", "terms", "potential", *(f"task_{n}" for n in tree.nodes),
+                 *(f"leaf_{k}" for k in tree.leaves), *(f"distances_{k}" for k in tree.groups),
+                 "c_policy", "c_potential"]
+        self._roles = dict.fromkeys(roles)
 
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._roles)
 
-def compile_functions(tree: Tree) -> CompiledFunctions:
-    from .blocks import deploy_functions
+    def __len__(self) -> int:
+        return len(self._roles)
 
-    g = build_graph(tree)
-    name, ins, names = tree.name, [g.q, g.P], ["q", "params"]
+    def __contains__(self, role: object) -> bool:
+        return role in self._roles
 
-    def fn(what, outs, onames):
+    def __getitem__(self, role: str) -> ca.Function:
+        if role not in self._roles:
+            raise KeyError(role)
+        with self._lock:
+            if role not in self._built:
+                self._build(role)
+            return self._built[role]
+
+    def _fn(self, what: str, outs: list, onames: list[str]) -> ca.Function:
+        g = self._graph
+        assert g is not None
         opts = SX_OPTS if isinstance(g.q, ca.SX) else {}
-        return ca.Function(f"{name}_{what}", ins, outs, names, onames, opts)
+        return ca.Function(f"{self._tree.name}_{what}", [g.q, g.P], outs, ["q", "params"],
+                           onames, opts)
 
-    J = task_jacobians(tree, g.J_edge, type(g.q))
-    tasks = {n: fn(f"task_{n}", [g.z[n], J[n]], ["z", "J"]) for n in tree.nodes}
-    leaves = {}
-    for lname, (pk, Mk, _) in g.leaf_terms.items():
-        Jk = J[tree.leaves[lname].node]
-        leaves[lname] = fn(f"leaf_{lname}", [Jk.T @ pk, Jk.T @ Mk @ Jk], ["p", "M"])
-    return CompiledFunctions(
-        policy=fn("policy", [g.qd], ["qd"]),
-        terms=fn("terms", [g.M_root, g.p_root], ["M", "p"]),
-        potential=fn("potential", [g.potential], ["phi"]),
-        tasks=tasks,
-        leaves=leaves,
-        deploy=deploy_functions(tree),
-    )
+    def _build(self, role: str) -> None:
+        tree = self._tree
+        if role in ("c_policy", "c_potential"):
+            from .blocks import deploy_functions
+
+            self._built.update(deploy_functions(tree))
+            return
+        if self._graph is None:
+            self._graph = build_graph(tree)
+            self._jacobians = task_jacobians(tree, self._graph.J_edge, type(self._graph.q))
+        g, J = self._graph, self._jacobians
+        assert J is not None
+        kind, _, name = role.partition("_")
+        if role == "policy":
+            f = self._fn("policy", [g.qd], ["qd"])
+        elif role == "terms":
+            f = self._fn("terms", [g.M_root, g.p_root], ["M", "p"])
+        elif role == "potential":
+            f = self._fn("potential", [g.potential], ["phi"])
+        elif kind == "task":
+            f = self._fn(role, [g.z[name], J[name]], ["z", "J"])
+        elif kind == "leaf":
+            pk, Mk, _ = g.leaf_terms[name]
+            Jk = J[tree.leaves[name].node]
+            f = self._fn(role, [Jk.T @ pk, Jk.T @ Mk @ Jk], ["p", "M"])
+        else:  # every pair's signed distance of a collision leaf, and its Jacobian
+            leaf = tree.leaves[name]
+            d = leaf.distances(g.z[leaf.node], g.P)
+            f = self._fn(role, [d, ca.jacobian(d, g.q)], ["d", "J"])
+        self._built[role] = f
+
+
+def compile_functions(tree: Tree) -> FunctionTable:
+    return FunctionTable(tree)

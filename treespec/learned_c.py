@@ -28,13 +28,13 @@ def supported(leaf) -> bool:
     return leaf.learnable and leaf.dim >= 2
 
 
-def _table(name: str, values, ctype: str = "double") -> str:
+def c_table(name: str, values, ctype: str = "double") -> str:
     flat = np.asarray(values).ravel()
     body = ", ".join(repr(float(v)) if ctype == "double" else str(int(v)) for v in flat)
     return f"static const {ctype} {name}[{max(flat.size, 1)}] = {{{body or '0'}}};\n"
 
 
-def _sparsity(rows: int, cols: int) -> list[int]:
+def dense_sparsity(rows: int, cols: int) -> list[int]:
     return [rows, cols, *[c * rows for c in range(cols + 1)], *list(range(rows)) * cols]
 
 
@@ -49,19 +49,19 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     src = [(TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", prefix)]
     ia = [split(n, m)[0] for m in range(M)]
     ib = [split(n, m)[1] for m in range(M)]
-    src.append(_table(f"{prefix}_ia", ia, "int") + _table(f"{prefix}_ib", ib, "int"))
-    src.append(_table(f"{prefix}_alpha", [W[f"chain.{m}.alpha"] for m in range(M)]))
-    src.append(_table(f"{prefix}_beta", [W[f"chain.{m}.beta"] for m in range(M)]))
+    src.append(c_table(f"{prefix}_ia", ia, "int") + c_table(f"{prefix}_ib", ib, "int"))
+    src.append(c_table(f"{prefix}_alpha", [W[f"chain.{m}.alpha"] for m in range(M)]))
+    src.append(c_table(f"{prefix}_beta", [W[f"chain.{m}.beta"] for m in range(M)]))
     for key, th in (("s", "theta_s"), ("t", "theta_t")):  # (D, nb) each, stored [k][i]
-        src.append(_table(f"{prefix}_t{key}", [W[f"chain.{m}.{th}"].T for m in range(M)]))
+        src.append(c_table(f"{prefix}_t{key}", [W[f"chain.{m}.{th}"].T for m in range(M)]))
     for i in range(len(hidden)):  # transposed, [in][out]: the loops run along outputs
-        src.append(_table(f"{prefix}_W{i}", W[f"metric.W{i}"].T) +
-                   _table(f"{prefix}_b{i}", W[f"metric.b{i}"]))
+        src.append(c_table(f"{prefix}_W{i}", W[f"metric.W{i}"].T) +
+                   c_table(f"{prefix}_b{i}", W[f"metric.b{i}"]))
     for k in ("Wd", "bd", "Wo", "bo"):
-        src.append(_table(f"{prefix}_{k}", W[f"metric.{k}"]))
+        src.append(c_table(f"{prefix}_{k}", W[f"metric.{k}"]))
     goal_const = leaf.goal.param is None
     if goal_const:
-        src.append(_table(f"{prefix}_wgoal", leaf.latent(leaf.goal.const)))
+        src.append(c_table(f"{prefix}_wgoal", leaf.latent(leaf.goal.const)))
     sizes = [n, *hidden]
     mlp = []
     for i in range(len(hidden)):
@@ -91,11 +91,11 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
         "MLP": "".join(mlp), "LAST": last, "HLAST": str(hidden[-1]), "GOAL": goal,
         "POTENTIAL": potential,
         "NOFF": str(n * (n - 1) // 2), "NPAR": str(n_par),
-        "SP_Z": ", ".join(map(str, _sparsity(n, 1))),
-        "SP_P": ", ".join(map(str, _sparsity(n_par, 1))),
-        "SP_PO": ", ".join(map(str, _sparsity(n, 1))),
-        "SP_M": ", ".join(map(str, _sparsity(n, n))),
-        "SP_PHI": ", ".join(map(str, _sparsity(1, 1))),
+        "SP_Z": ", ".join(map(str, dense_sparsity(n, 1))),
+        "SP_P": ", ".join(map(str, dense_sparsity(n_par, 1))),
+        "SP_PO": ", ".join(map(str, dense_sparsity(n, 1))),
+        "SP_M": ", ".join(map(str, dense_sparsity(n, n))),
+        "SP_PHI": ", ".join(map(str, dense_sparsity(1, 1))),
     }
     body = (TEMPLATES / "learned_leaf.c.in").read_text()
     for key, value in values.items():

@@ -33,22 +33,18 @@ def tree_layout(tree) -> dict[str, tuple[float, float, str, str]]:
     """Boxes: key -> (x, y, label, color). Leaves are the slots; parents centre on children."""
     boxes: dict[str, tuple[float, float, str, str]] = {}
     slot = [0.0]
-    grouped = {n for g in tree.groups.values() for n in g.nodes}
 
     def place(name: str, depth: int) -> float:
         node = tree.nodes[name]
-        xs = [place(c, depth + 1) for c in node.children if c not in grouped]
-        if name == "root":  # a collision leaf is one box: its counts, not its nodes
-            for gname, g in tree.groups.items():
-                boxes[f"group:{gname}"] = (slot[0], depth + 1, f"{gname}\ncollision\n"
-                                           f"{sum(g.bodies.values())} spheres x "
-                                           f"{len(g.obstacles)} objects", "fixed")
-                xs.append(slot[0])
-                slot[0] += 1
+        xs = [place(c, depth + 1) for c in node.children]
         for leaf_name in node.leaves:
             leaf = tree.leaves[leaf_name]
             kind = "learned" if leaf.learnable else "fixed"
-            boxes[f"leaf:{leaf_name}"] = (slot[0], depth + 1, f"{leaf_name}\n{leaf.type}", kind)
+            label = f"{leaf_name}\n{leaf.type}"
+            if leaf_name in tree.groups:  # a collision leaf: its counts, not its pairs
+                g = tree.groups[leaf_name]
+                label += f"\n{len(g.spheres)} spheres x {len(g.obstacles)} objects"
+            boxes[f"leaf:{leaf_name}"] = (slot[0], depth + 1, label, kind)
             if leaf.learnable:  # the latent child d_k reached by phi (paper Fig. 3)
                 boxes[f"latent:{leaf_name}"] = (slot[0], depth + 2,
                                                 f"latent\nR^{leaf.dim}, phi", "latent")
@@ -76,8 +72,6 @@ def draw_tree(tree, path: str | Path) -> Path:
         kind, name = key.split(":", 1)
         if kind == "latent":
             parent_key: str | None = f"leaf:{name}"
-        elif kind == "group":
-            parent_key = "node:root"
         elif kind == "leaf":
             parent_key = f"node:{tree.leaves[name].node}"
         else:

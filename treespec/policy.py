@@ -9,6 +9,7 @@ is available, else through CasADi's virtual machine. The other outputs
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 
 import casadi as ca
@@ -36,7 +37,7 @@ class Policy:
     """
 
     def __init__(self, name: str, joint_names: list[str], params: Params,
-                 functions: dict[str, ca.Function], manifest: dict, native: bool = True,
+                 functions: Mapping[str, ca.Function], manifest: dict, native: bool = True,
                  tree=None):
         self.name, self.joint_names, self.params = name, list(joint_names), params
         self.functions = functions
@@ -55,13 +56,13 @@ class Policy:
     def from_tree(cls, tree, native: bool = True) -> Policy:
         from .compile import compile_functions
 
-        compiled = compile_functions(tree)
-        return cls(tree.name, tree.robot.joint_names, tree.params, compiled.all(),
+        return cls(tree.name, tree.robot.joint_names, tree.params, compile_functions(tree),
                    build_manifest(tree), native, tree)
 
     @property
     def fast(self) -> tuple[dict[str, ca.Function], str] | None:
-        """Deployable functions whose learned leaves call hand-written C, and that C.
+        """Deployable functions whose learned and collision leaves call hand-written C,
+        and that C.
 
         None when the policy has no such leaves, or their C could not be built
         (then the MX code of ``functions`` serves, with a warning saying why).
@@ -70,17 +71,20 @@ class Policy:
             self._fast_built = True
             if self._tree is not None:
                 from .blocks import deploy_functions
+                from .collision_c import fast_collisions
                 from .learned_c import fast_leaves
 
                 try:
                     leaf_functions, source = fast_leaves(self._tree)
+                    kernels, kernel_source = fast_collisions(self._tree)
                 except NativeBuildError as exc:
-                    self._slow(f"{exc}; the learned leaves run as CasADi's generic code "
-                               "(5-10x slower)")
+                    self._slow(f"{exc}; the learned and collision leaves run as CasADi's "
+                               "generic code (5-10x slower)")
                     return None
-                if leaf_functions:
-                    self._fast = (deploy_functions(self._tree, leaf_functions=leaf_functions),
-                                  source)
+                if leaf_functions or kernels:
+                    self._fast = (deploy_functions(self._tree, leaf_functions=leaf_functions,
+                                                   collision_functions=kernels),
+                                  source + kernel_source)
         return self._fast
 
     def _build_native(self):
@@ -272,6 +276,21 @@ class Policy:
         p, M = self._call(f"leaf_{name}", q, params)
         return p.reshape(-1), M
 
+    def distances(self, leaf: str, q, **params) -> tuple[np.ndarray, np.ndarray]:
+        """A collision leaf's signed pair distances d (pairs,) and dd/dq (pairs x dof),
+        in the order of ``pair_names(leaf)``."""
+        d, J = self._call(f"distances_{leaf}", q, params)
+        return d.reshape(-1), J
+
+    def pair_names(self, leaf: str) -> list[str]:
+        """``<body>_<i>_<object>`` or ``<body>_<i>_<body>_<j>`` for each pair of a
+        collision leaf."""
+        names = self.manifest.get("collision", {}).get(leaf)
+        if names is None:
+            raise TreespecError(f"'{leaf}' is not a collision leaf" + did_you_mean(
+                leaf, self.manifest.get("collision", {})))
+        return list(names)
+
     # ------------------------------------------------------------- storage
     def save(self, directory: str | Path) -> Path:
         """Write the policy as data: its spec, URDF and weights, every CasADi Function
@@ -307,6 +326,7 @@ def build_manifest(tree) -> dict:
                       "map": node.map.type if node.map else None}
                   for n, node in tree.nodes.items()},
         "leaves": {n: {"type": leaf.type, "node": leaf.node} for n, leaf in tree.leaves.items()},
+        "collision": {n: [p.name(g.spheres) for p in g.pairs] for n, g in tree.groups.items()},
     }
 
 

@@ -16,8 +16,10 @@ from .collision import CollisionGroup, expand_collisions
 from .errors import SpecError, TreespecError, TreespecWarning, did_you_mean
 from .geometry.objects import SceneObject, build_scene
 from .leaves import LEAVES, Leaf, LeafContext
+from .leaves.collision import Collision
 from .maps import MAPS, EdgeMap, MapContext
 from .maps.expression import RESERVED
+from .maps.sphere_points import SpherePoints
 from .params import Params
 from .robot import Robot, build_robot
 from .spec import LoadedSpec, load_spec
@@ -103,20 +105,19 @@ class Tree:
                                                self.params.items.values()) or "none"),
                  f"  root regularization: {self.regularization}",
                  f"  nodes ({len(self.nodes) - 1}):"]
-        hidden = {n for g in self.groups.values() for n in g.nodes}
         for node in self.task_nodes():
-            if node.name not in hidden:
+            if node.name not in self.groups:
                 lines.append(f"    {node.name} [{node.dim}] <- {node.parent}: "
                              f"{node.edge.describe()}")
-        hidden_leaves = {n for g in self.groups.values() for n in g.leaves}
         lines.append(f"  leaves ({len(self.leaves)}):")
         for name, leaf in self.leaves.items():
-            if name not in hidden_leaves:
+            if name not in self.groups:
                 lines.append(f"    {name}: {leaf.describe()} on {leaf.node}")
         for name, g in self.groups.items():
-            lines.append(f"    {name}: {g.describe()} ({len(g.nodes)} nodes)")
+            lines.append(f"    {name}: {g.describe()} (node '{g.node}', the sphere centres "
+                         f"[{3 * len(g.spheres)}])")
             lines.append("      bodies: " + ", ".join(f"{b} {n}" for b, n in g.bodies.items()))
-            lines.append("      objects: " + ", ".join(g.obstacles))
+            lines.append("      objects: " + (", ".join(g.obstacles) or "none"))
         return "\n".join(lines)
 
 
@@ -178,8 +179,14 @@ def build_tree(loaded: LoadedSpec, urdf: Path | None = None) -> Tree:
     robot = build_robot(spec.robot, loaded.base_dir, smap, urdf)
     params = Params(spec.parameters)
     scene = build_scene(spec.scene, params, smap)
-    spec_nodes, spec_leaves, groups = expand_collisions(spec, smap, robot.frame_names)
+    groups = expand_collisions(spec, smap, robot.frame_names)
+    spec_nodes = spec.nodes
     nodes = {"root": Node("root", robot.dof)}
+    for name, group in groups.items():  # the stacked sphere centres of each collision leaf
+        ctx = MapContext(robot, params, smap, ("leaves", name), "root", robot.dof, scene)
+        nodes[group.node] = Node(group.node, 3 * len(group.spheres), "root",
+                                 SpherePoints(group, ctx))
+        nodes["root"].children.append(group.node)
     for name in _order(spec_nodes, smap):
         nspec = spec_nodes[name]
         parent = nodes[nspec.parent]
@@ -190,7 +197,14 @@ def build_tree(loaded: LoadedSpec, urdf: Path | None = None) -> Tree:
         parent.children.append(name)
     leaves: dict[str, Leaf] = {}
     issues = []
-    for name, lspec in spec_leaves.items():
+    for name, lspec in spec.leaves.items():
+        if name in groups:
+            group = groups[name]
+            lctx = LeafContext(robot, params, smap, ("leaves", name), group.node,
+                               nodes[group.node].dim)
+            leaves[name] = Collision(lspec, lctx, group, scene)
+            nodes[group.node].leaves.append(name)
+            continue
         if lspec.node not in nodes:
             issues.append(smap.issue(("leaves", name, "node"), f"unknown node '{lspec.node}'"
                                      + did_you_mean(lspec.node, nodes)))

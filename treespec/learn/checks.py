@@ -37,16 +37,25 @@ class BarrierHit:
 
 
 def _obstacle_distances(tree):
-    """(names, cutoffs, Function q, P -> the distance of every obstacle leaf's node)."""
-    names = [n for n, leaf in tree.leaves.items() if leaf.type == "obstacle"]
-    if not names:
-        return [], [], None
+    """(labels, cutoffs, Function q, P -> the distance of every obstacle leaf's node and
+    of every collision pair)."""
+    labels, cutoffs, parts = [], [], []
     q = ca.SX.sym("q", tree.robot.dof)
     P = ca.SX.sym("P", tree.params.size)
     z, _ = forward(tree, q, P)
-    d = ca.vertcat(*[z[tree.leaves[n].node][0] for n in names])
-    cutoffs = [tree.leaves[n].spec.cutoff for n in names]
-    return names, cutoffs, ca.Function("distances", [q, P], [d])
+    for name, leaf in tree.leaves.items():
+        if leaf.type == "obstacle":
+            labels.append(name)
+            cutoffs.append(leaf.spec.cutoff)
+            parts.append(z[leaf.node][0])
+        elif name in tree.groups:
+            g = tree.groups[name]
+            labels += [f"{name}: {p.label(g.spheres)}" for p in g.pairs]
+            cutoffs += [p.cutoff for p in g.pairs]
+            parts.append(leaf.distances(z[leaf.node], P))
+    if not parts:
+        return [], [], None
+    return labels, cutoffs, ca.Function("distances", [q, P], [ca.vertcat(*parts)])
 
 
 def barrier_hits(tree, demos) -> list[BarrierHit]:
@@ -56,13 +65,10 @@ def barrier_hits(tree, demos) -> list[BarrierHit]:
     Q = np.concatenate([d.q for d in demos])
     where = [f"{d.name}[{k}]" for d in demos for k in range(len(d.q))]
     rows: dict[str, list] = {}
-    names, cutoffs, f = _obstacle_distances(tree)
+    labels, cutoffs, f = _obstacle_distances(tree)
     if f is not None:
         D = np.asarray(f.map(len(Q))(Q.T, np.tile(tree.params.defaults[:, None], len(Q))))
-        pair_of = {leaf: f"{g.leaf}: {between}" for g in tree.groups.values()
-                   for leaf, between in g.between.items()}
-        for i, n in enumerate(names):
-            label = pair_of.get(n, n)
+        for i, label in enumerate(labels):
             rows.setdefault(label, []).append((D[i], cutoffs[i]))
     for name, leaf in tree.leaves.items():
         if leaf.type == "joint_limits":
