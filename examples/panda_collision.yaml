@@ -1,26 +1,26 @@
 # yaml-language-server: $schema=../schemas/treespec.schema.json
 # A Panda reaches past a shelf while every link keeps off the scene: one
 # collision leaf over the spheres `treespec spheres` fitted to its collision
-# meshes (panda_spheres.yaml) and four objects, one of each shape. The table's
+# meshes (bodies/panda.yaml) and four objects, one of each shape. The table's
 # position and the pipe's angles are runtime parameters: they move without
 # recompiling. The hand is also kept off the upper arm (a self-collision pair).
 treespec: 1
 name: panda_collision
-include: [panda_spheres.yaml]
+include: [bodies/panda.yaml]
 robot:
   urdf: panda
   joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4,
            panda_joint5, panda_joint6, panda_joint7]
   locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
 parameters:
-  target: [0.5, 0.0, 0.45]
+  target: [0.5, 0.15, 0.4]
   table_at: [0.55, 0.0, 0.2]
   pipe_rpy: [1.5708, 0.0, 0.0]
 scene:
   table: {type: box, size: [0.4, 0.6, 0.04], position: $table_at}
   ball: {type: sphere, radius: 0.06, position: [0.35, -0.35, 0.55]}
   pipe: {type: cylinder, radius: 0.03, length: 0.5, position: [0.3, 0.35, 0.3], rpy: $pipe_rpy}
-  rail: {type: capsule, radius: 0.02, length: 0.4, position: [0.65, 0.0, 0.75],
+  rail: {type: capsule, radius: 0.02, length: 0.4, position: [0.6, 0.0, 0.95],
          rpy: [0.0, 1.5708, 0.0]}
 root: {regularization: 0.02}
 nodes:

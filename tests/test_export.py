@@ -67,8 +67,10 @@ def test_export_builds_strictly_and_matches_python(exported, rng):
     c = Exported(build_shared(out, tree.name), tree.name, tree.robot.dof)
     P = tree.params.defaults
     Q = rng.uniform(tree.robot.lower + 0.05, tree.robot.upper - 0.05, size=(1000, tree.robot.dof))
-    # the same graph evaluated by CasADi's virtual machine, and the single SX graph of the tree
-    expected = np.asarray(policy.functions["c_policy"].map(len(Q))(Q.T, P)).T
+    # the same graph evaluated by CasADi's virtual machine (calling the same hand-written C
+    # for learned and collision leaves), and the single SX graph of the tree
+    deployed = policy.fast[0] if policy.fast else policy.functions
+    expected = np.asarray(deployed["c_policy"].map(len(Q))(Q.T, P)).T
     reference = policy.batch(Q)
     worst = 0.0
     for q, want, ref in zip(Q, expected, reference, strict=True):
@@ -159,7 +161,8 @@ def test_example_builds_with_make_and_cmake_and_agrees(exported):
         lines = dict(line.split(" ", 1) for line in proc.stdout.splitlines())
         assert lines["rc"] == "0"
         qd = np.array([float(x) for x in lines["qdot"].split()])
-        assert np.abs(qd - policy(q)).max() <= 1e-12
+        want = policy(q)  # the tree's one SX graph: rounding differs from the export's loops
+        assert np.abs(qd - want).max() <= 1e-12 * max(1.0, np.abs(want).max())
         assert float(lines["phi"]) == pytest.approx(policy.potential(q), rel=1e-12)
         bench = subprocess.run([str(exe), "--bench", "1000", *args], capture_output=True,
                                text=True)
