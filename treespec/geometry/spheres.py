@@ -25,6 +25,7 @@ from ..errors import RobotError
 
 DEFAULT_OVERSHOOT = 0.02  # m
 DEFAULT_COVERAGE = 0.99
+REFINE = 4  # random candidates around each of the deepest third of the grid points
 
 
 @dataclass
@@ -176,34 +177,53 @@ def _depth(piece: Piece, P: np.ndarray) -> np.ndarray:
     return out
 
 
-def _candidates(pieces: list[Piece], per_axis: int) -> tuple[np.ndarray, np.ndarray]:
-    """Grid points inside the link's geometry, and their depth in the piece holding them."""
+def _candidates(pieces: list[Piece], per_axis: int, rng) -> tuple[np.ndarray, np.ndarray]:
+    """Points inside the link's geometry, and their depth in the piece holding them: a
+    grid, and around its deepest third a few random points within half a cell (the
+    medial axis seldom lies on a grid line; a point closer to a centre than that centre's
+    depth is inside the same piece, so no inside test is needed for them)."""
     centres, depths = [], []
     for piece in pieces:
         lo, hi = piece.V.min(0), piece.V.max(0)
         axes = [np.linspace(lo[k], hi[k], per_axis + 2)[1:-1] for k in range(3)]
         G = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
         G = G[_inside(piece, G)]
-        if len(G):
-            centres.append(G)
-            depths.append(_depth(piece, G))
+        if not len(G):
+            continue
+        D = _depth(piece, G)
+        centres.append(G)
+        depths.append(D)
+        cell = (hi - lo) / (per_axis + 1)
+        deep = D >= np.quantile(D, 2.0 / 3.0)
+        jitter = rng.uniform(-0.5, 0.5, (int(deep.sum()), REFINE, 3)) * cell
+        near = np.linalg.norm(jitter, axis=2) < D[deep][:, None]
+        J = (G[deep][:, None, :] + jitter)[near]
+        if len(J):
+            centres.append(J)
+            depths.append(_depth(piece, J))
     if not centres:  # a very thin piece: its vertices' centroid, at no depth
         return (np.array([np.mean(p.V, 0) for p in pieces]), np.zeros(len(pieces)))
     return np.concatenate(centres), np.concatenate(depths)
 
 
 def _covers(S: np.ndarray, C: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """covers[i, j]: sample i lies in sphere j (|s - c|^2 <= r^2, without an (n, m, 3) array)."""
-    d2 = (S * S).sum(1)[:, None] + (C * C).sum(1)[None] - 2.0 * (S @ C.T)
-    return d2 <= (R * R)[None]
+    """covers[i, j]: sample i lies in sphere j (|s - c|^2 <= r^2, without an (n, m, 3) array;
+    in float32 about the link's centre, which is exact to well below a micrometre here)."""
+    o = S.mean(0)
+    S32, C32 = (S - o).astype(np.float32), (C - o).astype(np.float32)
+    M = S32 @ C32.T  # |s - c|^2 <= r^2  <=>  2 s.c + r^2 - |c|^2 >= |s|^2, in place
+    M *= 2.0
+    M += (R * R - (C * C - 2.0 * C * o + o * o).sum(1)).astype(np.float32)[None]
+    return M >= (S32 * S32).sum(1)[:, None]
 
 
 def _greedy(S: np.ndarray, C: np.ndarray, R: np.ndarray, target: float) -> list[int]:
+    """Candidates chosen, one at a time, until ``target`` of S is covered."""
     covers = _covers(S, C, R)
     covered = np.zeros(len(S), bool)
     chosen: list[int] = []
     while covered.mean() < target and len(chosen) < len(C):
-        gain = (covers & ~covered[:, None]).sum(0)
+        gain = covers[~covered].sum(0)
         best = int(np.argmax(gain))
         if gain[best] == 0:
             break
@@ -226,7 +246,7 @@ def _prune(S: np.ndarray, C: np.ndarray, R: np.ndarray, chosen: list[int],
 
 def fit_link(link: str, pieces: list[Piece], rng, overshoot: float = DEFAULT_OVERSHOOT,
              coverage: float = DEFAULT_COVERAGE, per_axis: int = 16) -> LinkFit:
-    C, depth = _candidates(pieces, per_axis)
+    C, depth = _candidates(pieces, per_axis, rng)
     R = depth + 0.95 * overshoot  # a margin under the limit for the measured overshoot
     S = sample_surface(pieces, 4000, rng)
     target = min(1.0, coverage + 0.25 * (1 - coverage))  # fresh samples vary by ~0.1 %
@@ -235,8 +255,11 @@ def fit_link(link: str, pieces: list[Piece], rng, overshoot: float = DEFAULT_OVE
     check = sample_surface(pieces, 10_000, rng)
     fit.coverage = coverage_of(fit, check)
     if fit.coverage < coverage:  # fill the gaps the subsample missed, on the full set
-        more = _greedy(check, C, R, coverage + 0.5 * (1 - coverage))
-        fit.spheres += [(C[i], float(R[i])) for i in more if i not in chosen]
+        inside = _covers(check, C[chosen], R[chosen]).any(1)
+        gaps = check[~inside]  # the greedy needs only the samples not yet covered
+        need = np.ceil((coverage + 0.5 * (1 - coverage)) * len(check)) - inside.sum()
+        more = _greedy(gaps, C, R, min(1.0, need / len(gaps)))
+        fit.spheres += [(C[i], float(R[i])) for i in more]
         fit.coverage = coverage_of(fit, sample_surface(pieces, 10_000, rng))
     fit.overshoot = measured_overshoot(fit, pieces, rng)
     return fit
