@@ -1,11 +1,12 @@
-"""Benchmark: the hand-designed default of the three Panda tasks, with and without a
-collision leaf, from the task benchmark's novel starts.
+"""Benchmark: the hand-designed default of the three Panda tasks, with and without
+their collision leaf, from the task benchmark's novel starts.
 
-The default is each task's spec with its learned leaves removed (attractor, two
-axis attractors, joint limits). "With" adds spheres fitted to the Panda's links 2
-to the fingers (``treespec spheres``) and one collision leaf against every
-scene object. Success as in bench_tasks.py: every goal within 3 cm after 12 s,
-no contact with the scene (coal, the real meshes), joint limits respected.
+The default is each task's spec with its learned leaves removed: attractor, two
+axis attractors, joint limits, and the collision leaf ``keep_out`` (spheres
+fitted to the Panda's links 2 to the fingers by ``treespec spheres``, cutoffs
+from ``treespec clearance``); "none" removes that leaf too, as the tasks were
+before it. Success as in bench_tasks.py: every goal within 3 cm after 12 s, no
+contact with the scene (coal, the real meshes), joint limits respected.
 
 Usage: python benchmarks/bench_default_collision.py [--tasks inspection,...]
 """
@@ -23,22 +24,26 @@ import numpy as np
 from bench_tasks import DURATION, ROOT, TOLERANCE, novel_starts
 
 import treespec
-from treespec.geometry.spheres import bodies_yaml, fit_robot
 from treespec.metrics import success_from
 from treespec.scene import CollisionChecker
 
 TASKS = ("inspection", "placing1", "placing2")
 
 
-def default_text(task: str, bodies: list[str] | None) -> str:
-    """The task's spec without its learned leaves, with a collision leaf if ``bodies``."""
+def default_text(task: str, with_leaf: bool, every_object: bool = False) -> str:
+    """The task's spec without its learned leaves, and without its collision leaf unless
+    ``with_leaf`` (the leaf's entry and the comment above it); ``every_object``: the
+    leaf against every scene object at the default cutoff, as before ``treespec
+    clearance``."""
     text = (ROOT / "tasks" / f"{task}.yaml").read_text()
     text = "\n".join(line for line in text.splitlines() if "type: learned" not in line)
     text = re.sub(r"^train:.*?(?=^\S)", "", text, flags=re.S | re.M)
-    if bodies is None:
-        return text + "\n"
-    return text.replace("leaves:\n", "include: [arm.yaml]\nleaves:\n  keep_out: {type: "
-                        f"collision, bodies: [{', '.join(bodies)}]}}\n", 1) + "\n"
+    if not with_leaf or every_object:
+        text = re.sub(r"(^  #[^\n]*\n)*^  keep_out:.*?(?=^  \S|^\S)", "", text,
+                      flags=re.S | re.M)
+    if every_object:
+        text = text.replace("leaves:\n", "leaves:\n  keep_out: {type: collision}\n", 1)
+    return text.replace("../examples/", str(ROOT / "examples") + "/") + "\n"
 
 
 def main() -> None:
@@ -49,25 +54,22 @@ def main() -> None:
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        robot = treespec.load(ROOT / "tasks" / "inspection.yaml").robot
-        fits = [f for f in fit_robot(robot) if f.link not in ("panda_link0", "panda_link1")]
-        (folder / "arm.yaml").write_text(bodies_yaml(fits))
-        links = [f.link for f in fits]
         print("task        leaf   reached  collision-free  success  compile_s")
         for task in args.tasks.split(","):
             base = treespec.load(ROOT / "tasks" / f"{task}.yaml")
             starts = novel_starts(task, base)
             checker = CollisionChecker.from_tree(base)
-            for with_leaf in (False, True):
+            for label, with_leaf, every in (("none", False, False), ("spec", True, False),
+                                            ("all", True, True)):
                 spec = folder / f"{task}.yaml"
-                spec.write_text(default_text(task, links if with_leaf else None))
+                spec.write_text(default_text(task, with_leaf, every))
                 t0 = time.perf_counter()
                 tree = treespec.load(spec)
                 policy = tree.compile()
                 seconds = time.perf_counter() - t0
                 outcomes = success_from(policy, tree, starts, DURATION, 0.02, TOLERANCE,
                                         checker)
-                print(f"{task:11s} {'with' if with_leaf else 'none':5s}  "
+                print(f"{task:11s} {label:5s}  "
                       f"{np.mean([o.reached for o in outcomes]):7.1f}  "
                       f"{np.mean([o.collision_free for o in outcomes]):14.1f}  "
                       f"{np.mean([o.success for o in outcomes]):7.1f}  {seconds:9.1f}")

@@ -8,6 +8,7 @@ robot:
   joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
            panda_joint7]
   locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
+include: [../examples/bodies/panda.yaml]
 root: {regularization: 0.02}
 parameters:
   goal: [0.5, 0.35, 0.14]
@@ -23,6 +24,12 @@ leaves:
   point_z: {node: hand_z, type: attractor, goal: [0, 0, -1], metric: 10.0}
   point_x: {node: hand_x, type: attractor, goal: [1, 0, 0], metric: 10.0}
   limits: {node: root, type: joint_limits, margin: 0.05}
+  # keep every link off the scene: spheres fitted by `treespec spheres`, cutoffs from
+  # `treespec clearance` (the demonstrations' clearance x 0.8 where it is below 0.1 m);
+  # post_near is left out: the demonstrations pass it within 1 mm (coal, the real meshes),
+  # closer than the spheres' 2 cm overshoot, so no barrier on it leaves them free
+  keep_out: {type: collision, bodies: all, obstacles: [table, post_far, bowl],
+             cutoffs: {bowl: 0.0608}}
   learned_hand: {node: hand, type: learned, goal: $goal, layers: 6, features: 100}
   learned_left: {node: left_tip, type: learned, goal: [0.4998, 0.3095, 0.1321], layers: 6, features: 100}
   learned_right: {node: right_tip, type: learned, goal: [0.4998, 0.3895, 0.1321], layers: 6, features: 100}

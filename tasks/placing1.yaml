@@ -8,6 +8,7 @@ robot:
   joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
            panda_joint7]
   locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
+include: [../examples/bodies/panda.yaml]
 root: {regularization: 0.02}
 parameters:
   goal: [0.62, 0.0, 0.62]
@@ -23,6 +24,9 @@ leaves:
   point_z: {node: hand_z, type: attractor, goal: [1, 0, 0], metric: 10.0}
   point_x: {node: hand_x, type: attractor, goal: [0, 0, -1], metric: 10.0}
   limits: {node: root, type: joint_limits, margin: 0.05}
+  # keep every link off the scene: spheres fitted by `treespec spheres`; every object
+  # is beyond the cutoff on all demonstration states (`treespec clearance`)
+  keep_out: {type: collision, bodies: all, obstacles: all}
   learned_hand: {node: hand, type: learned, goal: $goal, layers: 6, features: 100}
   learned_left: {node: left_tip, type: learned, goal: [0.6262, 0.0388, 0.6210], layers: 6, features: 100}
   learned_right: {node: right_tip, type: learned, goal: [0.6263, -0.0412, 0.6210], layers: 6, features: 100}

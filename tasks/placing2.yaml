@@ -8,6 +8,7 @@ robot:
   joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
            panda_joint7]
   locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
+include: [../examples/bodies/panda.yaml]
 root: {regularization: 0.02}
 parameters:
   goal: [0.65, 0.1, 0.42]
@@ -23,6 +24,10 @@ leaves:
   point_z: {node: hand_z, type: attractor, goal: [0, 1, 0], metric: 10.0}
   point_x: {node: hand_x, type: attractor, goal: [0, 0, -1], metric: 10.0}
   limits: {node: root, type: joint_limits, margin: 0.05}
+  # keep every link off the scene: spheres fitted by `treespec spheres`, cutoffs from
+  # `treespec clearance` (the demonstrations' clearance x 0.8 where it is below 0.1 m)
+  keep_out: {type: collision, bodies: all, obstacles: all,
+             cutoffs: {table: 0.0609, board: 0.0398}}
   learned_hand: {node: hand, type: learned, goal: $goal, layers: 6, features: 100}
   learned_left: {node: left_tip, type: learned, goal: [0.6089, 0.1086, 0.4196], layers: 6, features: 100}
   learned_right: {node: right_tip, type: learned, goal: [0.6889, 0.1086, 0.4196], layers: 6, features: 100}

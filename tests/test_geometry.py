@@ -229,6 +229,8 @@ def test_fitted_spheres_cover_the_panda_meshes(panda_fit):
     for fit in fits:
         assert coverage_of(fit, sample_surface(pieces[fit.link], 10_000, rng)) >= 0.99
         assert fit.coverage >= 0.99 and 0 < fit.overshoot <= 0.02, fit.link
+    arm = [f for f in fits if f.link in {f"panda_link{i}" for i in range(1, 8)}]
+    assert len(arm) == 7 and sum(len(f.spheres) for f in arm) <= 60
 
 
 def test_fitted_spheres_cover_another_robot():

@@ -56,3 +56,72 @@ def test_train_reports_them_before_it_starts(runner, tmp_path):
     assert result.exit_code == 0, result.output
     assert "2 hand-designed barriers are active on the demonstrations" in result.stderr
     assert "avoid: " in result.stderr and "inside" in result.stderr
+
+
+PANDA = """
+treespec: 1
+name: clear
+robot:
+  urdf: panda
+  joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5,
+           panda_joint6, panda_joint7]
+  locked: {panda_finger_joint1: 0.04}
+scene:
+  block: {type: box, size: [0.1, 0.1, 0.3], position: [0.55, 0.2, 0.35]}
+  far: {type: sphere, radius: 0.05, position: [-0.6, -0.6, 0.2]}
+bodies:
+  hand: {link: panda_hand, spheres: [{offset: [0, 0, 0.03], radius: 0.07}]}
+  wrist: {link: panda_link7, spheres: [{offset: [0, 0, 0.0], radius: 0.07}]}
+leaves:
+  keep_out: {type: collision, bodies: all, obstacles: all, cutoff: 0.1}
+  limits: {node: root, type: joint_limits}
+"""
+
+
+def _panda_demo() -> Demo:
+    t = np.linspace(0, 1, 21)
+    a = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+    b = np.array([0.0, 0.3, 0.0, -2.0, 0.0, 2.3, 0.785])
+    q = a + np.linspace(0, 1, 21)[:, None] * (b - a)
+    return Demo("d0", t, q, np.gradient(q, t, axis=0))
+
+
+def test_clearance_per_object_and_the_cutoff_that_clears_it():
+    """The clearance is the smallest pair distance over the states (checked by hand from
+    the distances of every pair), the suggestion 0.8 of it when below the cutoff."""
+    from treespec.learn.checks import clearances
+
+    tree = tree_from_text(PANDA)
+    demo = _panda_demo()
+    policy = tree.compile(native=False)
+    names = policy.pair_names("keep_out")
+    D = np.array([policy.distances("keep_out", q)[0] for q in demo.q])
+    rows = {r.obj: r for r in clearances(tree, [demo])}
+    for obj in ("block", "far"):
+        cols = [k for k, n in enumerate(names) if n.endswith(obj)]
+        assert rows[obj].clearance == np.min(D[:, cols])
+    block, far = rows["block"], rows["far"]
+    assert 0 < block.clearance < 0.1 and block.suggested == float(f"{0.8 * block.clearance:.3g}")
+    assert far.clearance > 0.1 and far.suggested == 0.1 and "clear" in far.describe()
+
+
+def test_clearance_command(runner, tmp_path):
+    from treespec.cli import cli
+
+    (tmp_path / "s.yaml").write_text(PANDA)
+    demo = _panda_demo()
+    save_demos_npz(tmp_path / "d.npz", [f"panda_joint{i}" for i in range(1, 8)],
+                   [(demo.t, demo.q)])
+    ok = runner.invoke(cli, ["clearance", str(tmp_path / "s.yaml"), "--demos",
+                             str(tmp_path / "d.npz")])
+    assert ok.exit_code == 0, ok.output
+    assert "keep_out / block: clearance" in ok.output and "keep_out: cutoffs: {block: " in \
+        ok.output and "far:" not in ok.output.splitlines()[-1]
+    for args, message in (([], "no demonstrations"),
+                          (["--demos", str(tmp_path / "d.npz"), "--margin", "1.5"], "at most 1")):
+        bad = runner.invoke(cli, ["clearance", str(tmp_path / "s.yaml"), *args])
+        assert bad.exit_code == 2 and message in bad.stderr and "Traceback" not in bad.stderr
+    (tmp_path / "n.yaml").write_text(SPEC)
+    none = runner.invoke(cli, ["clearance", str(tmp_path / "n.yaml"), "--demos",
+                               str(tmp_path / "d.npz")])
+    assert none.exit_code == 2 and "has no collision leaf" in none.stderr

@@ -230,6 +230,37 @@ def _report_barriers(tree, demos) -> None:
         click.echo(f"  ... and {len(hits) - 10} more", err=True)
 
 
+@cli.command()
+@spec_arg
+@click.option("--demos", type=click.Path(path_type=Path), default=None,
+              help="an .npz file or a folder of CSV files (default: the spec's train.demos)")
+@click.option("--margin", type=Number(0.0, high=1.0), default=0.8, show_default=True,
+              help="the suggested cutoff as a fraction of the clearance")
+@reports_errors
+def clearance(spec: Path, demos: Path | None, margin: float) -> None:
+    """How close SPEC's demonstrations come to each object of its collision leaves, and
+    the cutoffs that keep the barriers off them (to paste into the leaves' cutoffs)."""
+    from .learn.checks import clearances
+    from .tree import load
+
+    tree = load(spec)
+    if not tree.groups:
+        raise TreespecError(f"{spec}: the spec has no collision leaf")
+    path = demos or (tree.source.base_dir / tree.source.spec.train.demos
+                     if tree.source.spec.train.demos else None)
+    if path is None:
+        raise TreespecError("no demonstrations: give --demos or set train.demos in the spec")
+    rows = clearances(tree, _load_demos(tree, path), margin)
+    for row in rows:
+        click.echo(row.describe())
+    for leaf in tree.groups:
+        lower = {r.obj: r.suggested for r in rows if r.leaf == leaf and r.suggested is not None
+                 and r.suggested < r.cutoff}
+        if lower:
+            text = ", ".join(f"{o}: {c:g}" for o, c in lower.items())
+            click.echo(f"{leaf}: cutoffs: {{{text}}}")
+
+
 def _load_demos(tree, path: Path | None):
     if path is None:
         return []

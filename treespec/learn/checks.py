@@ -85,3 +85,54 @@ def barrier_hits(tree, demos) -> list[BarrierHit]:
             hits.append(BarrierHit(label, int(near.sum()), int((dist <= 0).sum()),
                                    float(dist[k]), where[k], cutoff))
     return sorted(hits, key=lambda h: h.worst)
+
+
+@dataclass
+class Clearance:
+    """The demonstrations' smallest distance to one object of a collision leaf."""
+
+    leaf: str
+    obj: str
+    clearance: float  # m, over every pair with the object and every demonstration state
+    where: str  # demonstration and sample
+    body: str  # the body of the nearest pair
+    cutoff: float  # the spec's
+    suggested: float | None  # a cutoff that leaves every state outside; None: none can
+
+    def describe(self) -> str:
+        text = (f"{self.leaf} / {self.obj}: clearance {self.clearance:.4g} m ({self.body} at "
+                f"{self.where}), cutoff {self.cutoff:g}")
+        if self.suggested is None:
+            return text + ": a demonstration state lies inside (the spheres reach past the " \
+                "body there); no cutoff clears it"
+        return text + (f" -> {self.suggested:.3g}" if self.suggested < self.cutoff else ": clear")
+
+
+def clearances(tree, demos, margin: float = 0.8) -> list[Clearance]:
+    """Per collision leaf and scene object, the demonstrations' clearance, and the cutoff
+    that keeps the barrier off every demonstration state: ``margin`` x the clearance
+    where that is below the spec's cutoff (the barrier and its metric then vanish on
+    the demonstrations, so end-to-end training does not fight it)."""
+    if not demos or not tree.groups:
+        return []
+    Q = np.concatenate([d.q for d in demos])
+    where = [f"{d.name}[{k}]" for d in demos for k in range(len(d.q))]
+    q = ca.SX.sym("q", tree.robot.dof)
+    P = ca.SX.sym("P", tree.params.size)
+    z, _ = forward(tree, q, P)
+    out = []
+    for name, g in tree.groups.items():
+        leaf = tree.leaves[name]
+        f = ca.Function("d", [q, P], [leaf.distances(z[leaf.node], P)])
+        D = np.asarray(f.map(len(Q))(Q.T, np.tile(tree.params.defaults[:, None], len(Q))))
+        for obj in g.obstacles:
+            rows = [k for k, p in enumerate(g.pairs) if p.obj == obj]
+            sub = D[rows]
+            i, k = np.unravel_index(int(np.argmin(sub)), sub.shape)
+            worst = float(sub[i, k])
+            cutoff = g.pairs[rows[0]].cutoff
+            suggested = None if worst <= 0 else cutoff if worst >= cutoff else \
+                float(f"{margin * worst:.3g}")
+            out.append(Clearance(name, obj, worst, where[k], g.spheres[g.pairs[rows[i]].a].body,
+                                 cutoff, suggested))
+    return out
