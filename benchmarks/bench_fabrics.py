@@ -67,7 +67,8 @@ int main(int argc, char **argv) {
     for (k = 0; k < nnz(funs_sparsity_in(i)); ++k) v[k] = atof(argv[at++]);
     arg[i] = v;
   }
-  for (i = 0; i < funs_n_out(); ++i) res[i] = malloc(sizeof(double) * (nnz(funs_sparsity_out(i)) + 1));
+  for (i = 0; i < funs_n_out(); ++i)
+    res[i] = malloc(sizeof(double) * (nnz(funs_sparsity_out(i)) + 1));
   funs(arg, res, iw, w, 0);
   clock_gettime(CLOCK_MONOTONIC, &t0);
   for (k = 0; k < n; ++k) funs(arg, res, iw, w, 0);
@@ -83,10 +84,9 @@ int main(int argc, char **argv) {
 def fabrics_side(folder: Path, urdf: Path) -> None:
     """Build, concretize and export fabrics' planner (run in fabrics' environment)."""
     t0 = time.perf_counter()
+    from fabrics.planner.parameterized_planner import ParameterizedFabricPlanner
     from forwardkinematics.urdfFks.generic_urdf_fk import GenericURDFFk
     from mpscenes.goals.goal_composition import GoalComposition
-
-    from fabrics.planner.parameterized_planner import ParameterizedFabricPlanner
 
     fk = GenericURDFFk(urdf.read_text(), root_link="panda_link0", end_links=["panda_hand"])
     planner = ParameterizedFabricPlanner(7, fk)

@@ -86,3 +86,16 @@ def test_a_failed_collision_build_falls_back_with_a_warning(monkeypatch, tmp_pat
         policy = tree.compile()
     q = REST
     assert np.isfinite(policy(q)).all()
+
+
+def test_a_saved_collision_policy_loads_without_its_included_files(policies, tmp_path, rng):
+    """The spec includes its bodies from another file: the saved spec holds them."""
+    from treespec.saved import load_policy
+
+    tree, fast, _ = policies
+    fast.save(tmp_path / "saved")
+    loaded = load_policy(tmp_path / "saved")
+    assert loaded.pair_names("keep_out") == fast.pair_names("keep_out")
+    Q, params = random_scene(tree, rng, 10)
+    for q, par in zip(Q, params, strict=True):
+        assert np.array_equal(loaded(q, **par), fast(q, **par))

@@ -194,7 +194,8 @@ def test_collision_leaf_is_an_obstacle_leaf_per_pair(rng):
         p_want, M_want = np.zeros(7), np.zeros((7, 7))
         for k, pair in enumerate(group.pairs):
             phi = barrier_potential(d_, 1e-3, pair.cutoff)
-            f = ca.Function("b", [d_], [ca.gradient(phi, d_), 10.0 * barrier_weight(d_, pair.cutoff)])
+            f = ca.Function("b", [d_], [ca.gradient(phi, d_),
+                                        10.0 * barrier_weight(d_, pair.cutoff)])
             dphi, w = (float(v) for v in f(d[k]))
             p_want -= dphi * J[k]
             M_want += w * np.outer(J[k], J[k])

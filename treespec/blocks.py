@@ -56,8 +56,9 @@ def partition(tree: Tree, size: int = LEAVES_PER_BLOCK, skip=()) -> list[list[st
     its weights, not unrolled).
     """
     order = {n: i for i, n in enumerate(tree.nodes)}
-    leaves = sorted((k for k in tree.leaves if k not in skip), key=lambda k: (order[anchor(tree, tree.leaves[k].node)],
-                                                order[tree.leaves[k].node]))
+    leaves = sorted((k for k in tree.leaves if k not in skip),
+                    key=lambda k: (order[anchor(tree, tree.leaves[k].node)],
+                                   order[tree.leaves[k].node]))
     fixed = [k for k in leaves if not tree.leaves[k].learnable]
     groups = [fixed[i:i + size] for i in range(0, len(fixed), size)]
     return groups + [[k] for k in leaves if tree.leaves[k].learnable]
@@ -154,6 +155,6 @@ def deploy_functions(tree: Tree, size: int = LEAVES_PER_BLOCK,
         "c_potential": ca.Function(f"{tree.name}_casadi_potential", [q, P], [phi],
                                    ["q", "params"], ["phi"]),
     }
-    if len(groups) <= 1 and not has_learned(tree) and not kernels:  # one straight-line SX function: inline calls
+    if len(groups) <= 1 and not has_learned(tree) and not kernels:  # one SX function: inline
         out = {role: f.expand() for role, f in out.items()}
     return out

@@ -233,7 +233,7 @@ class FunctionTable(Mapping):
             Jk = J[tree.leaves[name].node]
             f = self._fn(role, [Jk.T @ pk, Jk.T @ Mk @ Jk], ["p", "M"])
         else:  # every pair's signed distance of a collision leaf, and its Jacobian
-            leaf = tree.leaves[name]
+            leaf: Any = tree.leaves[name]  # a Collision leaf
             d = leaf.distances(g.z[leaf.node], g.P)
             f = self._fn(role, [d, ca.jacobian(d, g.q)], ["d", "J"])
         self._built[role] = f

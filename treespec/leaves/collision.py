@@ -67,7 +67,7 @@ class Collision(Leaf):
     def evaluate(self, z: Any, P: Any) -> tuple[Any, Any, Any]:
         sym = type(z) if isinstance(z, (ca.SX, ca.MX)) else ca.SX
         S = len(self.group.spheres)
-        p = [sym.zeros(3) for _ in range(S)]
+        p: list[Any] = [sym.zeros(3) for _ in range(S)]
         M: dict[tuple[int, int], Any] = {}
         phi = sym(0)
         for pair, (pk, Mk, phik, _) in self._calls(z, P):
