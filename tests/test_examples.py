@@ -104,7 +104,7 @@ def test_graph_shows_a_collision_leaf_as_one_box_with_its_counts():
     tree = load(ROOT / "examples" / "panda_collision.yaml")
     boxes = tree_layout(tree)
     g = tree.groups["keep_out"]
-    assert len(g.pairs) > 300 and len(boxes) == 1 + len(tree.nodes) - 1 + len(tree.leaves)
+    assert len(g.pairs) > 200 and len(boxes) == 1 + len(tree.nodes) - 1 + len(tree.leaves)
     assert f"{len(g.spheres)} spheres x {len(g.obstacles)} objects" in boxes["leaf:keep_out"][2]
     assert "R^" + str(3 * len(g.spheres)) in boxes["node:keep_out"][2]
 

@@ -73,12 +73,13 @@ def parse_spec(data: Any, smap: SourceMap, base_dir: Path, text: str = "") -> Lo
         raise SpecError(smap.issue(("treespec",), f"unknown format version {version!r}; "
                                    f"this treespec reads version {SPEC_VERSION}"))
     if merge_includes(data, smap, base_dir):  # a saved spec must not depend on other files
-        text = json.dumps(data, sort_keys=True, indent=1)
+        # (in the order of the file: the parameters' and leaves' order is their layout)
+        text = json.dumps(data, indent=1)
     try:
         spec = Spec.model_validate(data)
     except ValidationError as exc:
         raise SpecError(_pydantic_issues(exc, smap)) from None
-    text = text or json.dumps(data, sort_keys=True, indent=1)  # JSON is YAML too
+    text = text or json.dumps(data, indent=1)  # JSON is YAML too
     digest = hashlib.sha256(text.encode()).hexdigest()
     return LoadedSpec(spec, smap, base_dir, digest, text)
 
