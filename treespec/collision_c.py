@@ -19,16 +19,13 @@ compare both).
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import casadi as ca
 import numpy as np
 
 from .geometry.distance import rotation_rpy
-from .learned_c import build_external, c_table, dense_sparsity
+from .learned_c import build_external, c_table, fill_template, sparsity_text
 from .leaves.barrier import DELTA
 
-TEMPLATES = Path(__file__).with_name("templates")
 OBJECT_TYPES = {"sphere": 0, "box": 1, "cylinder": 2, "capsule": 3}
 
 
@@ -111,16 +108,11 @@ def kernel_source(prefix: str, tree, leaf) -> str:
         "LSTRIDE": str(lstride), "GAIN": repr(float(spec.gain)),
         "METRIC": repr(float(spec.metric)), "DELTA": repr(float(DELTA)),
         "SELFCUT": repr(float(spec.cutoff)),
-        "SP_F": ", ".join(map(str, dense_sparsity(lstride * len(names), 1))),
-        "SP_PAR": ", ".join(map(str, dense_sparsity(n_par, 1))),
-        "SP_P": ", ".join(map(str, dense_sparsity(dof, 1))),
-        "SP_M": ", ".join(map(str, dense_sparsity(dof, dof))),
-        "SP_PHI": ", ".join(map(str, dense_sparsity(1, 1))),
+        "SP_F": sparsity_text(lstride * len(names), 1), "SP_PAR": sparsity_text(n_par, 1),
+        "SP_P": sparsity_text(dof, 1), "SP_M": sparsity_text(dof, dof),
+        "SP_PHI": sparsity_text(1, 1),
     }
-    body = (TEMPLATES / "collision.c.in").read_text()
-    for key, value in values.items():
-        body = body.replace("@" + key + "@", value)
-    return "".join(src) + body
+    return "".join(src) + fill_template("collision.c.in", values)
 
 
 def fast_collisions(tree) -> tuple[dict[str, ca.Function], str]:

@@ -34,6 +34,19 @@ def c_table(name: str, values, ctype: str = "double") -> str:
     return f"static const {ctype} {name}[{max(flat.size, 1)}] = {{{body or '0'}}};\n"
 
 
+def fill_template(name: str, values: dict[str, str]) -> str:
+    """``templates/<name>`` with every ``@KEY@`` replaced by ``values[KEY]``."""
+    body = (TEMPLATES / name).read_text()
+    for key, value in values.items():
+        body = body.replace("@" + key + "@", value)
+    return body
+
+
+def sparsity_text(rows: int, cols: int) -> str:
+    """A dense rows x cols pattern in CasADi's sparsity format, as a C initialiser."""
+    return ", ".join(map(str, dense_sparsity(rows, cols)))
+
+
 def dense_sparsity(rows: int, cols: int) -> list[int]:
     return [rows, cols, *[c * rows for c in range(cols + 1)], *list(range(rows)) * cols]
 
@@ -91,16 +104,11 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
         "MLP": "".join(mlp), "LAST": last, "HLAST": str(hidden[-1]), "GOAL": goal,
         "POTENTIAL": potential,
         "NOFF": str(n * (n - 1) // 2), "NPAR": str(n_par),
-        "SP_Z": ", ".join(map(str, dense_sparsity(n, 1))),
-        "SP_P": ", ".join(map(str, dense_sparsity(n_par, 1))),
-        "SP_PO": ", ".join(map(str, dense_sparsity(n, 1))),
-        "SP_M": ", ".join(map(str, dense_sparsity(n, n))),
-        "SP_PHI": ", ".join(map(str, dense_sparsity(1, 1))),
+        "SP_Z": sparsity_text(n, 1), "SP_P": sparsity_text(n_par, 1),
+        "SP_PO": sparsity_text(n, 1), "SP_M": sparsity_text(n, n),
+        "SP_PHI": sparsity_text(1, 1),
     }
-    body = (TEMPLATES / "learned_leaf.c.in").read_text()
-    for key, value in values.items():
-        body = body.replace("@" + key + "@", value)
-    src.append(body)
+    src.append(fill_template("learned_leaf.c.in", values))
     return "".join(src)
 
 
