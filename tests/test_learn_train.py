@@ -457,3 +457,47 @@ def test_soft_potential_trains_its_length_and_compiles(tmp_path):
     for i in range(traj.shape[1]):
         phi = np.array([policy.potential(q) for q in traj[::10, i]])
         assert np.diff(phi).max() <= 1e-9
+
+
+DISAGREE = """
+treespec: 1
+name: disagree
+robot: {dof: 2}
+root: {regularization: 0.01}
+leaves:
+  reach: {node: root, type: attractor, goal: [0.0, 0.0], metric: 1.0, gain: 1.0}
+  flow: {node: root, type: learned, goal: [0.0, 0.0], layers: 3, features: 30, hidden: [32, 16]}
+train: {epochs: 60, lr: 5.0e-3, batch_size: 64, patience: 200}
+"""
+
+
+def test_metric_penalty_keeps_the_attractor_in_charge_off_the_data(tmp_path):
+    """Demonstrations that curve into the goal from one side disagree with the straight
+    attractor; trained end-to-end with the metric penalty, the policy still reaches the
+    goal from starts on the far side, where there are no demonstrations, and the learned
+    leaf holds a smaller share of the root metric there than without the penalty."""
+    demos = []
+    t = np.linspace(0, 3, 150)
+    s = np.exp(-1.5 * t)[:, None]
+    for a0 in (0.0, 0.3, 0.6):  # one side only
+        p0 = 0.5 * np.array([np.cos(a0), np.sin(a0)])
+        demos.append((t, s * p0 + 1.5 * s * (1 - s) * np.array([-p0[1], p0[0]])))
+    path = save_demos_npz(tmp_path / "d.npz", ["q0", "q1"], demos)
+    far = 0.5 * np.array([[np.cos(a), np.sin(a)] for a in (2.4, 3.1, 3.8, 4.5)])
+    shares, ends = {}, {}
+    for rho in (0.0, 0.1):
+        tree = tree_from_text(DISAGREE)
+        config = TrainConfig.from_spec(tree.source.spec, progress=False, metric_penalty=rho)
+        result = train(tree, path, tmp_path / f"o{rho}", config)
+        policy = tree.compile(weights=result.weights)
+        ends[rho] = np.linalg.norm(rollout(policy, far, 6.0, 0.01)[-1], axis=1).max()
+        weights = load_weights(result.weights)
+        module = LearnedLeafModule(tree.leaves["flow"].spec, 2, weights.leaf("flow"))
+        z = torch.tensor(far * 0.5)
+        _, Mk, _ = module(z, torch.zeros_like(z))
+        M_fixed = np.array([policy.terms(q)[0] for q in far * 0.5]) - \
+            np.array([policy.leaf("flow", q)[1] for q in far * 0.5])
+        shares[rho] = float(np.mean(np.trace(Mk.detach().numpy(), axis1=1, axis2=2)
+                                    / np.trace(M_fixed, axis1=1, axis2=2)))
+    assert ends[0.1] < 0.02, ends
+    assert shares[0.1] < shares[0.0], shares

@@ -173,6 +173,8 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_che
 @click.option("--lr", type=POSITIVE, default=None)
 @click.option("--lr-schedule", type=click.Choice(["constant", "cosine"]), default=None)
 @click.option("--weight-decay", type=Number(0.0, open_low=False), default=None)
+@click.option("--metric-penalty", type=Number(0.0, open_low=False), default=None,
+              help="end_to_end: weight of the learned leaves' share of the root metric")
 @click.option("--seed", type=Number(0, open_low=False, integer=True), default=None)
 @click.option("--single-link", default=None, help="the learned leaf of single_link mode")
 @click.option("--compile/--no-compile", "compile_", default=None,
@@ -181,7 +183,8 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_che
 @click.option("--resume", is_flag=True, help="continue the run whose checkpoint is in OUT")
 @reports_errors
 def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, batch_size, lr,
-          lr_schedule, weight_decay, seed, single_link, compile_, device, resume) -> None:
+          lr_schedule, weight_decay, metric_penalty, seed, single_link, compile_, device,
+          resume) -> None:
     """Train SPEC's learned leaves on demonstrations; write OUT/weights.safetensors."""
     from .tree import load
 
@@ -191,7 +194,8 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
 
     config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs,
                                    batch_size=batch_size, lr=lr, lr_schedule=lr_schedule,
-                                   weight_decay=weight_decay, seed=seed,
+                                   weight_decay=weight_decay, metric_penalty=metric_penalty,
+                                   seed=seed,
                                    single_link=single_link, compile=compile_, device=device)
     path = demos or (tree.source.base_dir / tree.source.spec.train.demos
                      if tree.source.spec.train.demos else None)

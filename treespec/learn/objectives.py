@@ -1,7 +1,8 @@
 """The training objectives of the four modes, as batched torch functions.
 
 - ``end_to_end`` (paper eq. 12): the whole tree's policy through the resolve,
-  sum_k lambda_k |J_k (qd_demo - pi(q))|^2;
+  sum_k lambda_k |J_k (qd_demo - pi(q))|^2, plus a penalty on the learned leaves'
+  share of the root metric (``metric_penalty``, see ``end_to_end_loss``);
 - ``independent`` (paper eq. 14): each learned leaf alone,
   sum_k lambda_k |J_k qd_demo - M_k^-1 p_k|^2 on its own node;
 - ``single_link``: as ``independent`` for one leaf;
@@ -17,17 +18,26 @@ from torch import nn
 from .data import TrainingData
 
 
-def policy_velocity(modules: dict[str, nn.Module], data: TrainingData, eps: float) -> torch.Tensor:
-    """qd = (M_fixed + sum_k J_k^T M_k J_k + eps I)^-1 (p_fixed + sum_k J_k^T p_k), (B, d)."""
+def policy_velocity(modules: dict[str, nn.Module], data: TrainingData, eps: float,
+                    traces: list | None = None) -> torch.Tensor:
+    """qd = (M_fixed + sum_k J_k^T M_k J_k + eps I)^-1 (p_fixed + sum_k J_k^T p_k), (B, d).
+
+    ``traces``, if given, receives tr(J_k^T M_k J_k) / tr(M_fixed + eps I) per learned leaf
+    (B,): how much of the root metric each learned leaf holds against the fixed ones.
+    """
     d = data.q.shape[1]
     M = data.M_fixed + eps * torch.eye(d, dtype=data.q.dtype, device=data.q.device)
+    fixed = torch.diagonal(M, dim1=-2, dim2=-1).sum(-1)
     p = data.p_fixed
     for k, module in modules.items():
         pk, Mk, _ = module(data.z[k], data.goals[k])
         Jk = data.J[k]
         Jt = Jk.transpose(-1, -2)
-        M = M + Jt @ Mk @ Jk
+        JMJ = Jt @ Mk @ Jk
+        M = M + JMJ
         p = p + (Jt @ pk[:, :, None])[:, :, 0]
+        if traces is not None:
+            traces.append(torch.diagonal(JMJ, dim1=-2, dim2=-1).sum(-1) / fixed)
     # numerically singular states (eps_r = 0) get a tiny jitter, the others none; no branch
     # on the data, so torch.compile captures one graph
     _, info = torch.linalg.cholesky_ex(M)
@@ -42,9 +52,18 @@ def task_error(data: TrainingData, k: str, dq: torch.Tensor) -> torch.Tensor:
     return ((data.J[k] @ dq[:, :, None])[:, :, 0] ** 2).sum(-1)
 
 
-def end_to_end_loss(modules, data: TrainingData, eps: float, lam: dict[str, float]):
-    dq = data.qd - policy_velocity(modules, data, eps)
-    return sum(lam[k] * task_error(data, k, dq).mean() for k in modules)
+def end_to_end_loss(modules, data: TrainingData, eps: float, lam: dict[str, float],
+                    metric_penalty: float = 0.0):
+    """Eq. 12, plus ``metric_penalty`` x S x sum_k mean(tr(J_k^T M_k J_k) / tr(M_fixed + eps I)),
+    S = sum_k lambda_k mean |J_k qd_demo|^2 the demonstrations' own task speed (so the
+    penalty is in the loss's units and the factor dimensionless)."""
+    traces: list = []
+    dq = data.qd - policy_velocity(modules, data, eps, traces if metric_penalty else None)
+    loss = sum(lam[k] * task_error(data, k, dq).mean() for k in modules)
+    if metric_penalty:
+        speed = sum(lam[k] * task_error(data, k, data.qd).mean() for k in modules).detach()
+        loss = loss + metric_penalty * speed * sum(t.mean() for t in traces)
+    return loss
 
 
 def independent_loss(modules, data: TrainingData, eps: float, lam: dict[str, float]):

@@ -48,6 +48,7 @@ class TrainConfig:
     seed: int = 0
     device: str = "cpu"
     lam: dict[str, float] = field(default_factory=dict)  # by task node
+    metric_penalty: float = 0.0
     single_link: str | None = None
     hidden: list[int] = field(default_factory=lambda: [256, 256])
     progress: bool = True
@@ -72,6 +73,7 @@ class TrainConfig:
                    weight_decay=t.weight_decay, compile=t.compile, validation=t.validation,
                    patience=t.patience,
                    seed=t.seed, lam=dict(t.weights), single_link=t.single_link,
+                   metric_penalty=t.metric_penalty,
                    hidden=list(t.hidden))
         for k, v in overrides.items():
             if v is not None and k not in fields:
@@ -132,7 +134,7 @@ def _objective(config, tree, modules, mlp):
     if config.mode == "joint_space":
         return lambda data: joint_space_loss(mlp, data)
     if config.mode == "end_to_end":
-        return lambda data: end_to_end_loss(modules, data, eps, lam)
+        return lambda data: end_to_end_loss(modules, data, eps, lam, config.metric_penalty)
     return lambda data: independent_loss(modules, data, eps, lam)
 
 

@@ -300,6 +300,9 @@ class TrainSpec(Model):
     single_link: str | None = Field(None, description="the learned leaf of single_link mode")
     weights: dict[str, Positive] = Field(default_factory=dict,
                                          description="lambda_k by task node; default 1")
+    metric_penalty: NonNegative = Field(
+        0.0, description="end_to_end: weight of the learned leaves' share of the root "
+        "metric, tr(J^T M_k J) / tr(M_fixed), in the loss (docs/learning.md#metric-penalty)")
     epochs: Annotated[int, Field(ge=1)] = 200
     batch_size: Annotated[int, Field(ge=1)] = 256
     lr: Positive = 1.0e-4
