@@ -146,3 +146,29 @@ def test_rollout_and_evaluate_commands(runner, tmp_path):
     bad = runner.invoke(cli, ["rollout", str(spec), "--q0", ",".join(["0"] * 7), "--param",
                               "tgt=1,2,3", "-o", str(tmp_path / "x")])
     assert bad.exit_code == 2 and "NAME one of ['target'" in bad.stderr
+
+
+def test_rollout_explain_writes_leaf_shares_and_goal_distances(runner, tmp_path):
+    """The shares in explain.csv are each leaf's trace over the root metric's (they sum to
+    one, the root metric being the sum of the leaves'), and the reach leaf's distance is
+    the hand's distance to the target, both recomputed here from the rollout."""
+    spec = ROOT / "examples" / "panda_reach.yaml"
+    q0 = "0,-0.3,0,-2.2,0,2.0,0.785"
+    result = runner.invoke(cli, ["rollout", str(spec), "--q0", q0, "--duration", "1", "--dt",
+                                 "0.02", "--explain", "-o", str(tmp_path / "r")])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "r" / "explain.png").read_bytes()[:4] == b"\x89PNG"
+    lines = (tmp_path / "r" / "explain.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    table = np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
+    tree = load(spec)
+    assert header[0] == "t" and [h[6:] for h in header if h.startswith("share_")] == \
+        list(tree.leaves)
+    shares = table[:, [i for i, h in enumerate(header) if h.startswith("share_")]]
+    assert np.allclose(shares.sum(1), 1.0, atol=1e-5)
+    traj = np.load(tmp_path / "r" / "rollout.npz")["q"][:, 0]
+    policy = tree.compile()
+    k = header.index("distance_reach")
+    for i in (0, len(table) // 2, len(table) - 1):
+        hand = policy.task("hand", traj[i])[0]
+        assert table[i, k] == pytest.approx(np.linalg.norm(hand - [0.45, 0.4, 0.3]), rel=1e-5)

@@ -290,9 +290,11 @@ def _load_demos(tree, path: Path | None):
               required=True)
 @click.option("--no-check-spec", "no_check", is_flag=True,
               help="use weights trained for other learned leaves or another tree above them")
+@click.option("--explain", is_flag=True, help="also write explain.csv and explain.png: along "
+              "the first rollout, each leaf's share of the root metric and each goal's distance")
 @reports_errors
 def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, out,
-                no_check) -> None:
+                no_check, explain) -> None:
     """Integrate qd = pi(q) from one or many starts; write trajectories and plots."""
     from .evaluate import parse_params, parse_starts, run_rollout
     from .tree import load
@@ -303,7 +305,7 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
     starts = parse_starts(list(q0), tree.robot.dof)
     summary = run_rollout(tree, policy, starts, duration, dt, method,
                           parse_params(list(params), tree.params), out, _load_demos(tree, demos),
-                          frame)
+                          frame, explain)
     click.echo(f"{summary['starts']} rollouts x {summary['steps']} {method} steps of {dt} s; "
                f"wrote " + ", ".join(summary["files"]))
 

@@ -73,7 +73,7 @@ def parse_params(values: list[str], layout) -> dict[str, list[float]]:
 
 
 def run_rollout(tree, policy, starts, duration, dt, method, params, out: Path,
-                demos=None, frame: str | None = None) -> dict:
+                demos=None, frame: str | None = None, explain: bool = False) -> dict:
     from .metrics import frame_poses
     from .plots import plot_joints, plot_paths
 
@@ -95,8 +95,41 @@ def run_rollout(tree, policy, starts, duration, dt, method, params, out: Path,
     np.savez(out / "rollout.npz", **arrays)
     files.append(plot_joints(t, traj, tree.robot.joint_names, out / "joints.png",
                              tree.robot.lower, tree.robot.upper))
+    if explain:  # the first start's rollout, at most 500 samples of it
+        files += explain_rollout(tree, policy, traj[:, 0], dt, params, out,
+                                 max(1, traj.shape[0] // 500))
     return {"steps": traj.shape[0] - 1, "starts": traj.shape[1], "files":
             [str(out / "rollout.npz"), *map(str, files)]}
+
+
+def explain_rollout(tree, policy, traj: np.ndarray, dt: float, params: dict, out: Path,
+                    stride: int = 1) -> list[Path]:
+    """Which leaf is in charge where: along one rollout (T, dof), each leaf's share of
+    the root metric, tr(J_k^T M_k J_k) / tr(M_r), and each goal's distance |z_k - goal_k|
+    (the leaves with a goal), as ``explain.csv`` and ``explain.png``."""
+    from .plots import plot_explain
+
+    pvec = tree.params.pack(params) if params else tree.params.defaults
+    steps = np.arange(0, traj.shape[0], stride)
+    names = list(tree.leaves)
+    goals = {k: leaf for k, leaf in tree.leaves.items() if hasattr(leaf, "goal")}
+    share = np.zeros((len(steps), len(names)))
+    dist = np.zeros((len(steps), len(goals)))
+    for i, s in enumerate(steps):
+        q = traj[s]
+        total = float(np.trace(policy.terms(q, **params)[0]))
+        for j, k in enumerate(names):
+            share[i, j] = float(np.trace(policy.leaf(k, q, **params)[1])) / max(total, 1e-300)
+        for j, (k, leaf) in enumerate(goals.items()):
+            z = policy.task(leaf.node, q, **params)[0]
+            dist[i, j] = float(np.linalg.norm(z - leaf.goal.numeric(pvec)))
+    t = steps * dt
+    header = ["t", *(f"share_{k}" for k in names), *(f"distance_{k}" for k in goals)]
+    table = np.column_stack([t, share, dist])
+    csv = out / "explain.csv"
+    np.savetxt(csv, table, delimiter=",", header=",".join(header), comments="", fmt="%.6g")
+    png = plot_explain(t, share, names, dist, list(goals), out / "explain.png")
+    return [csv, png]
 
 
 def run_evaluate(tree, policy, demos, starts, duration, dt, tolerance, out: Path) -> dict:

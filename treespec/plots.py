@@ -161,3 +161,24 @@ def plot_joints(t: np.ndarray, Q: np.ndarray, names: list[str], path: str | Path
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_explain(t: np.ndarray, share: np.ndarray, leaves: list[str], dist: np.ndarray,
+                 goals: list[str], path: str | Path) -> Path:
+    """Each leaf's share of the root metric (top) and each goal's distance (bottom)."""
+    plt = _pyplot()
+    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for j, name in enumerate(leaves):
+        a.plot(t, share[:, j], label=name, lw=1.2)
+    a.set_ylabel("share of tr(M_r)")
+    a.set_yscale("symlog", linthresh=1e-3)
+    a.legend(fontsize=7, ncol=3)
+    for j, name in enumerate(goals):
+        b.plot(t, dist[:, j], label=name, lw=1.2)
+    b.set_ylabel("distance to goal")
+    b.set_xlabel("t (s)")
+    b.set_yscale("log")
+    if goals:
+        b.legend(fontsize=7, ncol=3)
+    fig.tight_layout()
+    return save_figure(fig, path)
