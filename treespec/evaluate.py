@@ -120,7 +120,7 @@ def explain_rollout(tree, policy, traj: np.ndarray, dt: float, params: dict, out
         total = float(np.trace(policy.terms(q, **params)[0]))
         for j, k in enumerate(names):
             share[i, j] = float(np.trace(policy.leaf(k, q, **params)[1])) / max(total, 1e-300)
-        for j, (k, leaf) in enumerate(goals.items()):
+        for j, leaf in enumerate(goals.values()):
             z = policy.task(leaf.node, q, **params)[0]
             dist[i, j] = float(np.linalg.norm(z - leaf.goal.numeric(pvec)))
     t = steps * dt
