@@ -61,7 +61,8 @@ def end_to_end_loss(modules, data: TrainingData, eps: float, lam: dict[str, floa
     dq = data.qd - policy_velocity(modules, data, eps, traces if metric_penalty else None)
     loss = sum(lam[k] * task_error(data, k, dq).mean() for k in modules)
     if metric_penalty:
-        speed = sum(lam[k] * task_error(data, k, data.qd).mean() for k in modules).detach()
+        with torch.no_grad():
+            speed = sum(lam[k] * task_error(data, k, data.qd).mean() for k in modules)
         loss = loss + metric_penalty * speed * sum(t.mean() for t in traces)
     return loss
 
