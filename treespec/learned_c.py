@@ -86,9 +86,15 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
                    f"    for (r = 0; r < {out_n}; ++r) h{i}[r] += col[r] * x;\n  }}\n"
                    f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = h{i}[r] > 0.0 ? h{i}[r] : 0.0;\n")
     last = f"h{len(hidden) - 1}"
-    goal = (f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - {prefix}_wgoal[r];\n" if goal_const else
-            f"  {prefix}_chain(arg[1] + {leaf.goal.param.offset}, wg, 0);\n"
-            f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - wg[r];\n")
+    if goal_const:
+        goal = f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - {prefix}_wgoal[r];\n"
+    elif hasattr(leaf.goal, "c_code"):  # a goal in a pose parameter: computed, then mapped
+        goal = (f"  {{ double zg[{n}];\n" + leaf.goal.c_code("zg", "arg[1]") +
+                f"  {prefix}_chain(zg, wg, 0); }}\n"
+                f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - wg[r];\n")
+    else:
+        goal = (f"  {prefix}_chain(arg[1] + {leaf.goal.param.offset}, wg, 0);\n"
+                f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - wg[r];\n")
     if spec.potential == "soft":
         length = soft_length(W)
         potential = (f"    const double rad = sqrt(acc + {length**2!r});\n"

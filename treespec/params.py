@@ -6,7 +6,7 @@ literal becomes a constant. Both turn into CasADi expressions with ``sx``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -101,3 +101,93 @@ def resolve_value(raw, params: Params, smap: SourceMap, path: PathKey,
         raise SpecError(smap.issue(path, f"{what} must have {size} entries to match the node's "
                                    f"dimension, found {val.size}{src}"))
     return val
+
+
+POSE_SIZE = 7  # x, y, z, qw, qx, qy, qz
+UNIT_TOLERANCE = 1e-6
+
+
+def pose_rotation(quat: Any) -> Any:
+    """The rotation of quaternion (w, x, y, z), normalised (numbers, numpy or CasADi):
+    R = I + s [[-(y^2 + z^2), xy - wz, xz + wy], ...], s = 2 / |q|^2."""
+    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    rows = [[1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
+            [s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x)],
+            [s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y)]]
+    if isinstance(w, ca.SX | ca.MX):
+        return ca.vertcat(*[ca.horzcat(*r) for r in rows])
+    return np.array(rows, dtype=float)
+
+
+@dataclass(frozen=True)
+class PoseGoal:
+    """A goal fixed in a runtime pose parameter [x, y, z, qw, qx, qy, qz]: the point
+    p + R offset, or (``translate`` False) the direction R axis. Moving the pose moves
+    every goal given in it. The quaternion is normalised where it is used."""
+
+    param: Param
+    vector: np.ndarray
+    translate: bool
+    const: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def size(self) -> int:
+        return 3
+
+    def sx(self, P: Any) -> Any:
+        g = P[self.param.offset:self.param.offset + POSE_SIZE]
+        out = pose_rotation(g[3:7]) @ ca.DM(self.vector)
+        return g[0:3] + out if self.translate else out
+
+    def numeric(self, pvec: np.ndarray) -> np.ndarray:
+        g = np.asarray(pvec[self.param.offset:self.param.offset + POSE_SIZE], float)
+        out = pose_rotation(g[3:7]) @ self.vector
+        return g[0:3] + out if self.translate else out
+
+    def c_code(self, out: str, par: str) -> str:
+        """C statements that set ``double out[3]`` from the parameter pointer ``par``."""
+        g = f"({par} + {self.param.offset})"
+        v = [repr(float(x)) for x in self.vector]
+        w, x, y, z = (f"{g}[{i}]" for i in range(3, 7))
+        rows = [[f"1.0 - s * ({y} * {y} + {z} * {z})", f"s * ({x} * {y} - {w} * {z})",
+                 f"s * ({x} * {z} + {w} * {y})"],
+                [f"s * ({x} * {y} + {w} * {z})", f"1.0 - s * ({x} * {x} + {z} * {z})",
+                 f"s * ({y} * {z} - {w} * {x})"],
+                [f"s * ({x} * {z} - {w} * {y})", f"s * ({y} * {z} + {w} * {x})",
+                 f"1.0 - s * ({x} * {x} + {y} * {y})"]]
+        lines = [f"  {{ const double s = 2.0 / ({w} * {w} + {x} * {x} + {y} * {y} + {z} * {z});"]
+        for i in range(3):
+            base = f"{g}[{i}] + " if self.translate else ""
+            terms = " + ".join(f"({rows[i][j]}) * {v[j]}" for j in range(3))
+            lines.append(f"    {out}[{i}] = {base}{terms};")
+        return "\n".join(lines) + " }\n"
+
+
+def resolve_goal(raw, params: Params, smap: SourceMap, path: PathKey, size: int):
+    """A leaf's goal: a value (see :func:`resolve_value`) or a goal in a pose parameter
+    (``{pose: $name, offset: [...]}`` or ``{pose: $name, axis: [...]}``)."""
+    if not hasattr(raw, "pose"):
+        return resolve_value(raw, params, smap, path, size, "goal")
+    name = raw.pose[1:]
+    where = (*path, "pose")
+    if name not in params.items:
+        raise SpecError(smap.issue(where, f"unknown parameter '${name}'"
+                                   + did_you_mean(name, params.items)))
+    p = params.items[name]
+    issues = []
+    if p.size != POSE_SIZE:
+        issues.append(smap.issue(("parameters", name), f"'{name}' is a goal pose: 7 numbers "
+                                 f"[x, y, z, qw, qx, qy, qz], found {p.size}"))
+    elif abs(float(np.linalg.norm(p.default[3:7])) - 1.0) > UNIT_TOLERANCE:
+        issues.append(smap.issue(("parameters", name), f"'{name}' is a goal pose whose "
+                                 f"quaternion {p.default[3:7].tolist()} is not of unit length "
+                                 f"(|q| = {np.linalg.norm(p.default[3:7]):.6g})"))
+    if size != 3:
+        issues.append(smap.issue(path, f"a goal in a pose is a 3-D point or direction; this "
+                                 f"leaf's node has dimension {size}"))
+    if issues:
+        raise SpecError(issues)
+    translate = raw.axis is None
+    vector = np.asarray(raw.axis if not translate else raw.offset or [0.0, 0.0, 0.0], float)
+    return PoseGoal(p, vector, translate)

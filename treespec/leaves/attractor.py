@@ -24,7 +24,7 @@ class Attractor(Leaf):
     type = "attractor"
 
     def check(self, ctx: LeafContext) -> None:
-        self.goal = ctx.value(self.spec.goal, "goal", ctx.dim)
+        self.goal = ctx.goal(self.spec.goal, ctx.dim)
         m = self.spec.metric
         self.scale = m.near if isinstance(m, DistanceMetric) else \
             (m.value if hasattr(m, "value") else float(m))

@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 import casadi as ca
 
 from ..errors import SpecError
-from ..params import Params, Value, resolve_value
+from ..params import Params, Value, resolve_goal, resolve_value
 from ..robot import Robot
 from ..spec.source import PathKey, SourceMap
 
@@ -30,6 +30,10 @@ class LeafContext:
 
     def value(self, raw, key: str, size: int | None = None) -> Value:
         return resolve_value(raw, self.params, self.smap, (*self.path, key), size, key)
+
+    def goal(self, raw, size: int):
+        """A goal value, or a goal in a pose parameter (:class:`~treespec.params.PoseGoal`)."""
+        return resolve_goal(raw, self.params, self.smap, (*self.path, "goal"), size)
 
     def issue(self, key: str | None, message: str):
         return self.smap.issue(self.path if key is None else (*self.path, key), message)

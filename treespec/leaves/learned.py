@@ -195,7 +195,7 @@ class Learned(Leaf):
 
     def check(self, ctx: LeafContext) -> None:
         self.name = str(ctx.path[-1])
-        self.goal = ctx.value(self.spec.goal, "goal", ctx.dim)
+        self.goal = ctx.goal(self.spec.goal, ctx.dim)
         self.weights = initial_weights(self.spec, ctx.dim)
         self._fn: ca.Function | None = None
 

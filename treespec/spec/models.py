@@ -17,6 +17,7 @@ from pydantic import (
     Field,
     StringConstraints,
     Tag,
+    model_validator,
 )
 
 SPEC_VERSION = 1
@@ -201,10 +202,28 @@ class DistanceMetric(Model):
 MetricSpec = Annotated[ConstantMetric | DistanceMetric, Field(discriminator="type")]
 
 
+class PoseGoalSpec(Model):
+    """A goal given in a runtime pose parameter [x, y, z, qw, qx, qy, qz]: the point
+    ``offset`` (in the pose's frame; default its origin), or the direction ``axis``."""
+
+    pose: ParamRef
+    offset: Annotated[Vector, Field(min_length=3, max_length=3)] | None = None
+    axis: Annotated[Vector, Field(min_length=3, max_length=3)] | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        if self.offset is not None and self.axis is not None:
+            raise ValueError("give offset (a point) or axis (a direction), not both")
+        return self
+
+
+GoalSpec = VectorOrRef | PoseGoalSpec
+
+
 class AttractorLeaf(Model):
     type: Literal["attractor"]
     node: str
-    goal: VectorOrRef
+    goal: GoalSpec
     gain: Positive = 1.0
     max_speed: Positive = 0.5
     metric: Positive | MetricSpec = 10.0
@@ -246,7 +265,7 @@ class LearnedLeaf(Model):
 
     type: Literal["learned"]
     node: str
-    goal: VectorOrRef
+    goal: GoalSpec
     layers: Annotated[int, Field(ge=1, le=64)] = 10
     features: Annotated[int, Field(ge=1, le=4096)] = 200
     length_scale: Positive = 0.45

@@ -1,0 +1,101 @@
+"""Goals given in a runtime pose parameter: one goal moves every leaf, in Python and in C."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+from conftest import tree_from_text
+from scipy.spatial.transform import Rotation
+
+from treespec.cli import cli
+
+SPEC = """
+treespec: 1
+name: pose
+robot:
+  urdf: panda
+  joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
+           panda_joint7]
+  locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
+parameters:
+  goal: [0.5, 0.2, 0.3, 0.0, 1.0, 0.0, 0.0]
+nodes:
+  hand: {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
+  left_tip: {parent: root, map: {type: frame_point, frame: panda_leftfinger, offset: [0, 0, 0.05]}}
+  hand_z: {parent: root, map: {type: frame_axis, frame: panda_hand, axis: z}}
+leaves:
+  reach: {node: hand, type: attractor, goal: {pose: $goal}}
+  point_z: {node: hand_z, type: attractor, goal: {pose: $goal, axis: [0, 0, 1]}}
+  learned_left: {node: left_tip, type: learned, goal: {pose: $goal, offset: [0, 0.04, -0.05]},
+                 layers: 2, features: 16, hidden: [16]}
+  limits: {node: root, type: joint_limits}
+"""
+Q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+
+
+def random_pose(rng) -> np.ndarray:
+    quat = rng.normal(size=4) * rng.uniform(0.5, 2.0)  # any length: normalised where used
+    return np.concatenate([rng.uniform([0.3, -0.3, 0.2], [0.6, 0.3, 0.6]), quat])
+
+
+def test_moving_the_pose_moves_every_goal(rng):
+    """Each goal against scipy's rotation of the normalised quaternion (x, y, z, w order)."""
+    tree = tree_from_text(SPEC)
+    for _ in range(20):
+        g = random_pose(rng)
+        pvec = tree.params.pack({"goal": g})
+        R = Rotation.from_quat([g[4], g[5], g[6], g[3]]).as_matrix()
+        assert np.allclose(tree.leaves["reach"].goal.numeric(pvec), g[:3], atol=1e-12)
+        assert np.allclose(tree.leaves["point_z"].goal.numeric(pvec), R[:, 2], atol=1e-12)
+        assert np.allclose(tree.leaves["learned_left"].goal.numeric(pvec),
+                           g[:3] + R @ [0, 0.04, -0.05], atol=1e-12)
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
+def test_python_native_and_exported_c_agree_as_the_pose_moves(rng, tmp_path):
+    from test_export import Exported, build_shared
+
+    tree = tree_from_text(SPEC)
+    reference, native = tree.compile(native=False), tree.compile()
+    assert native.backend == "c" and native.fast is not None  # the learned leaf's own C
+    native.export_c(tmp_path)
+    c = Exported(build_shared(tmp_path, "pose"), "pose", 7)
+    moved = []
+    for _ in range(20):
+        g = random_pose(rng)
+        want = reference(Q, goal=g)
+        rc, got_c = c(Q, tree.params.pack({"goal": g}))
+        assert rc == 0
+        for got in (native(Q, goal=g), got_c):
+            assert np.abs(got - want).max() <= 1e-9 * max(1.0, np.abs(want).max())
+        moved.append(want)
+    assert np.ptp(np.array(moved), axis=0).max() > 0.1  # the goal moved the policy
+
+
+BAD = {  # the change, the text the error points at, the message
+    "non_unit": (("0.0, 1.0, 0.0, 0.0]", "0.0, 1.1, 0.0, 0.0]"), "goal: [0.5",
+                 "is not of unit length"),
+    "length": (("0.5, 0.2, 0.3, 0.0, 1.0, 0.0, 0.0]", "0.5, 0.2, 0.3, 0.0, 1.0, 0.0]"),
+               "goal: [0.5", "7 numbers"),
+    "nan": (("0.0, 1.0, 0.0, 0.0]", "0.0, .nan, 0.0, 0.0]"), ".nan", "finite number"),
+    "both": (("{pose: $goal, axis: [0, 0, 1]}", "{pose: $goal, axis: [0, 0, 1], offset: [0, 0, "
+              "0]}"), "{pose: $goal, axis", "not both"),
+    "unknown": (("goal: {pose: $goal}", "goal: {pose: $gaol}"), "$gaol",
+                "did you mean 'goal'?"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_a_bad_goal_pose_is_located(case, runner, tmp_path):
+    (old, new), needle, message = BAD[case]
+    assert old in SPEC
+    text = SPEC.replace(old, new, 1)
+    (tmp_path / "s.yaml").write_text(text)
+    result = runner.invoke(cli, ["validate", str(tmp_path / "s.yaml")])
+    assert result.exit_code == 2, result.output
+    offset = text.index(needle)
+    line = text.count("\n", 0, offset) + 1
+    assert result.stderr.startswith(f"{tmp_path / 's.yaml'}:{line}:"), result.stderr
+    assert message in result.stderr and "Traceback" not in result.stderr
