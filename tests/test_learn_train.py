@@ -501,3 +501,18 @@ def test_metric_penalty_keeps_the_attractor_in_charge_off_the_data(tmp_path):
                                     / np.trace(M_fixed, axis1=1, axis2=2)))
     assert ends[0.1] < 0.02, ends
     assert shares[0.1] < shares[0.0], shares
+
+
+def test_metric_penalty_is_zero_where_no_hand_designed_leaf_has_a_metric(spiral):
+    """The spiral tree has only its learned leaf (and regularization 0): the penalty has
+    no default to keep in charge and leaves the loss as it is, finite."""
+    from treespec.learn.objectives import end_to_end_loss
+
+    tree, demos, result, tmp = spiral
+    data = build_training_data(tree, load_demos(tmp / "demos.npz", tree.robot))
+    modules = {"flow": LearnedLeafModule(tree.leaves["flow"].spec, 2,
+                                         load_weights(result.weights).leaf("flow"))}
+    with torch.no_grad():
+        plain = end_to_end_loss(modules, data, 0.0, {"flow": 1.0})
+        penalised = end_to_end_loss(modules, data, 0.0, {"flow": 1.0}, metric_penalty=0.01)
+    assert torch.isfinite(penalised) and float(penalised) == float(plain)

@@ -22,12 +22,15 @@ def policy_velocity(modules: dict[str, nn.Module], data: TrainingData, eps: floa
                     traces: list | None = None) -> torch.Tensor:
     """qd = (M_fixed + sum_k J_k^T M_k J_k + eps I)^-1 (p_fixed + sum_k J_k^T p_k), (B, d).
 
-    ``traces``, if given, receives tr(J_k^T M_k J_k) / tr(M_fixed + eps I) per learned leaf
-    (B,): how much of the root metric each learned leaf holds against the fixed ones.
+    ``traces``, if given, receives tr(J_k^T M_k J_k) / tr(M_fixed) per learned leaf (B,):
+    how much of the root metric each learned leaf holds against the hand-designed ones;
+    0 at states where these have no metric (nothing to keep in charge there).
     """
     d = data.q.shape[1]
     M = data.M_fixed + eps * torch.eye(d, dtype=data.q.dtype, device=data.q.device)
-    fixed = torch.diagonal(M, dim1=-2, dim2=-1).sum(-1)
+    fixed = torch.diagonal(data.M_fixed, dim1=-2, dim2=-1).sum(-1)
+    has_fixed = fixed > 1e-12
+    fixed = torch.where(has_fixed, fixed, torch.ones_like(fixed))
     p = data.p_fixed
     for k, module in modules.items():
         pk, Mk, _ = module(data.z[k], data.goals[k])
@@ -37,7 +40,7 @@ def policy_velocity(modules: dict[str, nn.Module], data: TrainingData, eps: floa
         M = M + JMJ
         p = p + (Jt @ pk[:, :, None])[:, :, 0]
         if traces is not None:
-            traces.append(torch.diagonal(JMJ, dim1=-2, dim2=-1).sum(-1) / fixed)
+            traces.append(torch.diagonal(JMJ, dim1=-2, dim2=-1).sum(-1) / fixed * has_fixed)
     # numerically singular states (eps_r = 0) get a tiny jitter, the others none; no branch
     # on the data, so torch.compile captures one graph
     _, info = torch.linalg.cholesky_ex(M)
@@ -54,7 +57,7 @@ def task_error(data: TrainingData, k: str, dq: torch.Tensor) -> torch.Tensor:
 
 def end_to_end_loss(modules, data: TrainingData, eps: float, lam: dict[str, float],
                     metric_penalty: float = 0.0):
-    """Eq. 12, plus ``metric_penalty`` x S x sum_k mean(tr(J_k^T M_k J_k) / tr(M_fixed + eps I)),
+    """Eq. 12, plus ``metric_penalty`` x S x sum_k mean(tr(J_k^T M_k J_k) / tr(M_fixed)),
     S = sum_k lambda_k mean |J_k qd_demo|^2 the demonstrations' own task speed (so the
     penalty is in the loss's units and the factor dimensionless)."""
     traces: list = []
