@@ -48,7 +48,7 @@ class TrainConfig:
     seed: int = 0
     device: str = "cpu"
     lam: dict[str, float] = field(default_factory=dict)  # by task node
-    metric_penalty: float = 0.0
+    metric_penalty: float = 0.01  # the spec's default (TrainSpec)
     single_link: str | None = None
     hidden: list[int] = field(default_factory=lambda: [256, 256])
     progress: bool = True

@@ -320,7 +320,7 @@ class TrainSpec(Model):
     weights: dict[str, Positive] = Field(default_factory=dict,
                                          description="lambda_k by task node; default 1")
     metric_penalty: NonNegative = Field(
-        0.0, description="end_to_end: weight of the learned leaves' share of the root "
+        0.01, description="end_to_end: weight of the learned leaves' share of the root "
         "metric, tr(J^T M_k J) / tr(M_fixed), in the loss (docs/learning.md#metric-penalty)")
     epochs: Annotated[int, Field(ge=1)] = 200
     batch_size: Annotated[int, Field(ge=1)] = 256
