@@ -36,7 +36,12 @@ def default_text(task: str, with_leaf: bool, every_object: bool = False) -> str:
     leaf against every scene object at the default cutoff, as before ``treespec
     clearance``."""
     text = (ROOT / "tasks" / f"{task}.yaml").read_text()
-    text = "\n".join(line for line in text.splitlines() if "type: learned" not in line)
+    kept, dropping = [], False
+    for line in text.splitlines():  # a learned leaf's entry, and its continuation lines
+        dropping = "type: learned" in line or (dropping and line.startswith("   "))
+        if not dropping:
+            kept.append(line)
+    text = "\n".join(kept)
     text = re.sub(r"^train:.*?(?=^\S)", "", text, flags=re.S | re.M)
     if not with_leaf or every_object:
         text = re.sub(r"(^  #[^\n]*\n)*^  keep_out:.*?(?=^  \S|^\S)", "", text,

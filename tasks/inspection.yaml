@@ -11,7 +11,9 @@ robot:
 include: [../examples/bodies/panda.yaml]
 root: {regularization: 0.02}
 parameters:
-  goal: [0.5, 0.35, 0.14]
+  # the goal pose: the hand point's position and the hand's orientation (w, x, y, z);
+  # every goal below is given in it, so one runtime goal moves them all
+  goal: [0.5000, 0.3500, 0.1400, 0.0000, 1.0000, 0.0000, 0.0000]
 nodes:
   hand: {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
   left_tip: {parent: root, map: {type: frame_point, frame: panda_leftfinger, offset: [0, 0, 0.05]}}
@@ -20,19 +22,21 @@ nodes:
   hand_x: {parent: root, map: {type: frame_axis, frame: panda_hand, axis: x}}
 leaves:
   # the hand-designed default: pull the hand in a straight line to the goal pose (metric 10 I)
-  reach: {node: hand, type: attractor, goal: $goal, metric: 10.0}
-  point_z: {node: hand_z, type: attractor, goal: [0, 0, -1], metric: 10.0}
-  point_x: {node: hand_x, type: attractor, goal: [1, 0, 0], metric: 10.0}
+  reach: {node: hand, type: attractor, goal: {pose: $goal}, metric: 10.0}
+  point_z: {node: hand_z, type: attractor, goal: {pose: $goal, axis: [0, 0, 1]}, metric: 10.0}
+  point_x: {node: hand_x, type: attractor, goal: {pose: $goal, axis: [1, 0, 0]}, metric: 10.0}
   limits: {node: root, type: joint_limits, margin: 0.05}
   # keep every link off the scene: spheres fitted by `treespec spheres`, cutoffs from
-  # `treespec clearance` (the demonstrations' clearance x 0.8 where it is below 0.1 m);
-  # post_near is left out: the demonstrations pass it within 1 mm (coal, the real meshes),
-  # closer than the spheres' 2 cm overshoot, so no barrier on it leaves them free
+  # `treespec clearance` (the demonstrations' clearance x 0.8 where it is below 0.1 m)
+  # post_near left out: the demonstrations' spheres reach into it (they pass
+  # closer than the spheres' 2 cm overshoot), so no cutoff leaves them free
   keep_out: {type: collision, bodies: all, obstacles: [table, post_far, bowl],
              cutoffs: {bowl: 0.0608}}
-  learned_hand: {node: hand, type: learned, goal: $goal, layers: 6, features: 100}
-  learned_left: {node: left_tip, type: learned, goal: [0.4998, 0.3095, 0.1321], layers: 6, features: 100}
-  learned_right: {node: right_tip, type: learned, goal: [0.4998, 0.3895, 0.1321], layers: 6, features: 100}
+  learned_hand: {node: hand, type: learned, goal: {pose: $goal}, layers: 6, features: 100}
+  learned_left: {node: left_tip, type: learned, goal: {pose: $goal, offset: [-0.0002, 0.0405, 0.0079]},
+                 layers: 6, features: 100}
+  learned_right: {node: right_tip, type: learned, goal: {pose: $goal, offset: [-0.0002, -0.0395, 0.0079]},
+                  layers: 6, features: 100}
 train: {demos: inspection_demos.npz, trim: 0.2, epochs: 150, lr: 2.0e-3, batch_size: 256,
         patience: 20, single_link: learned_hand}
 scene:

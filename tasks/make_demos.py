@@ -8,7 +8,9 @@ demonstrations come from :mod:`treespec.demonstrator` (an intent in task space
 tracked by differential IK with a null-space preference of its own per
 demonstration), never from a treespec policy; each is checked collision-free,
 inside the joint limits with a 0.05 rad margin and tracked to 2 cm, else
-redrawn. The fingertip goals of the spec are where the demonstrations end.
+redrawn. The fingertip goals of the spec are where the demonstrations end (in the
+goal pose's frame), and the collision leaf's cutoffs come from the demonstrations'
+clearance (``treespec clearance``).
 Fixed seeds: the files are reproducible.
 """
 
@@ -38,7 +40,7 @@ TABLE = "  table: {type: box, size: [1.4, 1.6, 0.05], position: [0.4, 0.0, -0.02
 TASKS = {
     "inspection": dict(
         doc="Pick on one side of the table, pass a narrow gate in the middle, place in a bowl.",
-        count=14, goal=[0.5, 0.35, 0.14], goal_rpy=DOWN, axes=([0, 0, -1], [1, 0, 0]),
+        count=14, goal=[0.5, 0.35, 0.14], goal_rpy=DOWN,
         start=[0.45, -0.35, 0.14], start_rpy=DOWN, spread=[0.04, 0.04, 0.02],
         via=[[0.45, -0.25, 0.3], [0.5, 0.0, 0.3], [0.5, 0.25, 0.25]], duration=5.0,
         scene=TABLE + "  post_near: {type: box, size: [0.06, 0.06, 0.5], position: [0.3, 0.0, 0.25]}\n"
@@ -46,14 +48,14 @@ TASKS = {
         "  bowl: {type: cylinder, radius: 0.07, length: 0.04, position: [0.5, 0.35, 0.02]}\n"),
     "placing1": dict(
         doc="From the lower shelf to the top shelf, the hand pointing into the shelf.",
-        count=9, goal=[0.62, 0.0, 0.62], goal_rpy=FORWARD, axes=([1, 0, 0], [0, 0, -1]),
+        count=9, goal=[0.62, 0.0, 0.62], goal_rpy=FORWARD,
         start=[0.6, 0.0, 0.33], start_rpy=FORWARD, spread=[0.03, 0.08, 0.02],
         via=[[0.45, 0.0, 0.36], [0.42, 0.0, 0.6]], duration=5.0,
         scene=TABLE + "  lower_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.2]}\n"
         "  upper_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.5]}\n"),
     "placing2": dict(
         doc="From the table, turning the hand a quarter turn to point sideways, onto a shelf.",
-        count=12, goal=[0.65, 0.1, 0.42], goal_rpy=SIDEWAYS, axes=([0, 1, 0], [0, 0, -1]),
+        count=12, goal=[0.65, 0.1, 0.42], goal_rpy=SIDEWAYS,
         start=[0.45, -0.3, 0.12], start_rpy=DOWN, spread=[0.04, 0.04, 0.02],
         via=[[0.5, -0.1, 0.35]], duration=4.5,
         scene=TABLE + "  board: {type: box, size: [0.25, 0.6, 0.02], position: [0.8, 0.1, 0.3]}\n"),
@@ -69,8 +71,11 @@ robot:
   joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
            panda_joint7]
   locked: {{panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}}
+include: [../examples/bodies/panda.yaml]
 root: {{regularization: 0.02}}
 parameters:
+  # the goal pose: the hand point's position and the hand's orientation (w, x, y, z);
+  # every goal below is given in it, so one runtime goal moves them all
   goal: {goal}
 nodes:
   hand: {{parent: root, map: {{type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}}}
@@ -80,27 +85,60 @@ nodes:
   hand_x: {{parent: root, map: {{type: frame_axis, frame: panda_hand, axis: x}}}}
 leaves:
   # the hand-designed default: pull the hand in a straight line to the goal pose (metric 10 I)
-  reach: {{node: hand, type: attractor, goal: $goal, metric: 10.0}}
-  point_z: {{node: hand_z, type: attractor, goal: {zaxis}, metric: 10.0}}
-  point_x: {{node: hand_x, type: attractor, goal: {xaxis}, metric: 10.0}}
+  reach: {{node: hand, type: attractor, goal: {{pose: $goal}}, metric: 10.0}}
+  point_z: {{node: hand_z, type: attractor, goal: {{pose: $goal, axis: [0, 0, 1]}}, metric: 10.0}}
+  point_x: {{node: hand_x, type: attractor, goal: {{pose: $goal, axis: [1, 0, 0]}}, metric: 10.0}}
   limits: {{node: root, type: joint_limits, margin: 0.05}}
-  learned_hand: {{node: hand, type: learned, goal: $goal, layers: 6, features: 100}}
-  learned_left: {{node: left_tip, type: learned, goal: {left}, layers: 6, features: 100}}
-  learned_right: {{node: right_tip, type: learned, goal: {right}, layers: 6, features: 100}}
+{collision}
+  learned_hand: {{node: hand, type: learned, goal: {{pose: $goal}}, layers: 6, features: 100}}
+  learned_left: {{node: left_tip, type: learned, goal: {{pose: $goal, offset: {left}}},
+                 layers: 6, features: 100}}
+  learned_right: {{node: right_tip, type: learned, goal: {{pose: $goal, offset: {right}}},
+                  layers: 6, features: 100}}
 train: {{demos: {name}_demos.npz, trim: 0.2, epochs: 150, lr: 2.0e-3, batch_size: 256,
         patience: 20, single_link: learned_hand}}
 scene:
 {scene}"""
+EVERY_OBJECT = "  keep_out: {type: collision}"
 
 
-def spec_text(name: str, task: dict, left, right) -> str:
+def quaternion_rpy(rpy) -> np.ndarray:
+    """(w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = (0.5 * a for a in rpy)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+
+
+def collision_leaf(rows) -> str:
+    """The collision leaf from the demonstrations' clearance (treespec clearance): objects
+    some demonstration state lies inside are left out, cutoffs below the clearance."""
+    out = [r for r in rows if r.suggested is None]
+    keep = [r for r in rows if r.suggested is not None]
+    cutoffs = ", ".join(f"{r.obj}: {r.suggested:g}" for r in keep if r.suggested < r.cutoff)
+    text = ("  # keep every link off the scene: spheres fitted by `treespec spheres`, cutoffs from\n"
+            "  # `treespec clearance` (the demonstrations' clearance x 0.8 where it is below 0.1 m)\n")
+    if out:
+        text += (f"  # {', '.join(r.obj for r in out)} left out: the demonstrations' spheres reach "
+                 "into it (they pass\n  # closer than the spheres' 2 cm overshoot), so no cutoff "
+                 "leaves them free\n")
+    objects = "all" if not out else "[" + ", ".join(r.obj for r in keep) + "]"
+    text += f"  keep_out: {{type: collision, bodies: all, obstacles: {objects}"
+    return text + (f",\n             cutoffs: {{{cutoffs}}}}}" if cutoffs else "}")
+
+
+def spec_text(name: str, task: dict, left, right, collision: str = EVERY_OBJECT) -> str:
     r = lambda v: "[" + ", ".join(f"{x:.4f}" for x in v) + "]"  # noqa: E731
-    return SPEC.format(name=name, doc=task["doc"], goal=task["goal"], zaxis=task["axes"][0],
-                       xaxis=task["axes"][1], left=r(left), right=r(right),
+    goal = [*task["goal"], *quaternion_rpy(task["goal_rpy"])]
+    return SPEC.format(name=name, doc=task["doc"], goal=r(goal).replace("-0.0000", "0.0000"),
+                       left=r(left), right=r(right), collision=collision,
                        scene=task["scene"].rstrip("\n") + "\n")
 
 
 def make_task(name: str, task: dict, seed: int = 0):
+    from treespec.learn.checks import clearances
+    from treespec.learn.demos import load_spec_demos
+
     rng = np.random.default_rng(seed)
     placeholder = spec_text(name, task, [0, 0, 0], [0, 0, 0])
     tree = build_tree(load_spec_text(placeholder, f"{name}.yaml", HERE))
@@ -123,11 +161,18 @@ def make_task(name: str, task: dict, seed: int = 0):
         demos.append(demo)
     finals = np.array([d.q[-1] for d in demos])
     policy = tree.compile(native=False)  # for the finger points' positions (task maps)
-    left = np.mean([policy.task("left_tip", q)[0] for q in finals], axis=0)
-    right = np.mean([policy.task("right_tip", q)[0] for q in finals], axis=0)
-    (HERE / f"{name}.yaml").write_text(spec_text(name, task, left, right))
-    save_demos_npz(HERE / f"{name}_demos.npz", tree.robot.joint_names,
-                   [(d.t, d.q) for d in demos])
+    pvec = tree.params.defaults
+    x_axis = tree.leaves["point_x"].goal.numeric(pvec)
+    z_axis = tree.leaves["point_z"].goal.numeric(pvec)
+    frame = np.column_stack([x_axis, np.cross(z_axis, x_axis), z_axis])  # the goal pose's R
+    goal = np.array(task["goal"])
+    # the finger points' goals: where the demonstrations end, in the goal pose's frame
+    left = frame.T @ (np.mean([policy.task("left_tip", q)[0] for q in finals], axis=0) - goal)
+    right = frame.T @ (np.mean([policy.task("right_tip", q)[0] for q in finals], axis=0) - goal)
+    path = save_demos_npz(HERE / f"{name}_demos.npz", tree.robot.joint_names,
+                          [(d.t, d.q) for d in demos])
+    rows = clearances(tree, load_spec_demos(tree, path))
+    (HERE / f"{name}.yaml").write_text(spec_text(name, task, left, right, collision_leaf(rows)))
     return demos, rejected
 
 

@@ -11,7 +11,9 @@ robot:
 include: [../examples/bodies/panda.yaml]
 root: {regularization: 0.02}
 parameters:
-  goal: [0.65, 0.1, 0.42]
+  # the goal pose: the hand point's position and the hand's orientation (w, x, y, z);
+  # every goal below is given in it, so one runtime goal moves them all
+  goal: [0.6500, 0.1000, 0.4200, 0.5000, -0.5000, 0.5000, 0.5000]
 nodes:
   hand: {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
   left_tip: {parent: root, map: {type: frame_point, frame: panda_leftfinger, offset: [0, 0, 0.05]}}
@@ -20,17 +22,19 @@ nodes:
   hand_x: {parent: root, map: {type: frame_axis, frame: panda_hand, axis: x}}
 leaves:
   # the hand-designed default: pull the hand in a straight line to the goal pose (metric 10 I)
-  reach: {node: hand, type: attractor, goal: $goal, metric: 10.0}
-  point_z: {node: hand_z, type: attractor, goal: [0, 1, 0], metric: 10.0}
-  point_x: {node: hand_x, type: attractor, goal: [0, 0, -1], metric: 10.0}
+  reach: {node: hand, type: attractor, goal: {pose: $goal}, metric: 10.0}
+  point_z: {node: hand_z, type: attractor, goal: {pose: $goal, axis: [0, 0, 1]}, metric: 10.0}
+  point_x: {node: hand_x, type: attractor, goal: {pose: $goal, axis: [1, 0, 0]}, metric: 10.0}
   limits: {node: root, type: joint_limits, margin: 0.05}
   # keep every link off the scene: spheres fitted by `treespec spheres`, cutoffs from
   # `treespec clearance` (the demonstrations' clearance x 0.8 where it is below 0.1 m)
   keep_out: {type: collision, bodies: all, obstacles: all,
              cutoffs: {table: 0.0609, board: 0.0398}}
-  learned_hand: {node: hand, type: learned, goal: $goal, layers: 6, features: 100}
-  learned_left: {node: left_tip, type: learned, goal: [0.6089, 0.1086, 0.4196], layers: 6, features: 100}
-  learned_right: {node: right_tip, type: learned, goal: [0.6889, 0.1086, 0.4196], layers: 6, features: 100}
+  learned_hand: {node: hand, type: learned, goal: {pose: $goal}, layers: 6, features: 100}
+  learned_left: {node: left_tip, type: learned, goal: {pose: $goal, offset: [0.0004, 0.0411, 0.0086]},
+                 layers: 6, features: 100}
+  learned_right: {node: right_tip, type: learned, goal: {pose: $goal, offset: [0.0004, -0.0389, 0.0086]},
+                  layers: 6, features: 100}
 train: {demos: placing2_demos.npz, trim: 0.2, epochs: 150, lr: 2.0e-3, batch_size: 256,
         patience: 20, single_link: learned_hand}
 scene:

@@ -39,16 +39,20 @@ def test_demonstrations_are_feasible(task):
 def test_demonstrations_agree_in_task_space_and_not_in_joint_space(task):
     name, tree, demos = task
     policy = tree.compile(native=False)
-    goal = tree.params.defaults
+    goal = tree.leaves["reach"].goal.numeric(tree.params.defaults)  # the goal pose's origin
     finals = np.array([d.q[-1] for d in demos])
     for q in finals:
         assert np.linalg.norm(policy.task("hand", q)[0] - goal) < TASK_AGREEMENT
     dist = np.linalg.norm(finals[:, None] - finals[None], axis=-1)
     pairs = dist[np.triu_indices(len(finals), 1)]
     assert np.median(pairs) > JOINT_SPREAD
-    # the same hand pose at the end: orientations agree too
+    # the same hand pose at the end: orientations agree too, and with the goal pose's
     _, quats = frame_poses(tree.robot, "panda_hand", finals)
     assert np.abs(np.abs(quats @ quats[0]) - 1.0).max() < 1e-3
+    for axis, leaf in (("z", "point_z"), ("x", "point_x")):
+        want = tree.leaves[leaf].goal.numeric(tree.params.defaults)
+        for q in finals:
+            assert policy.task(f"hand_{axis}", q)[0] @ want > 0.999
 
 
 def test_fingertip_goals_are_where_the_demonstrations_end(task):

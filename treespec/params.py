@@ -104,7 +104,7 @@ def resolve_value(raw, params: Params, smap: SourceMap, path: PathKey,
 
 
 POSE_SIZE = 7  # x, y, z, qw, qx, qy, qz
-UNIT_TOLERANCE = 1e-6
+UNIT_TOLERANCE = 1e-3  # hand-written quaternions (0.7071, ...); normalised where used
 
 
 def pose_rotation(quat: Any) -> Any:

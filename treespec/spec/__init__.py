@@ -51,10 +51,11 @@ def _pydantic_issues(exc: ValidationError, smap: SourceMap) -> list[Issue]:
         elif "input" in err and not isinstance(err["input"], dict | list):
             msg = f"{msg}, found {err['input']!r}"
         issues.append(smap.issue(path, msg, at_key))
-    # a value that may be a number or a "$name" fails both ways; where the number branch
-    # names a deeper place (the list item that is NaN), its message is the one to show
+    # a value that may be a number, a "$name" or a pose goal fails every way; where the number
+    # branch names a deeper place (the list item that is NaN), its message is the one to show
     deeper = [i.path for i in issues]
-    issues = [i for i in issues if not (i.message.startswith("Input should be a valid string")
+    other_branch = ("Input should be a valid string", "Input should be a valid dictionary")
+    issues = [i for i in issues if not (i.message.startswith(other_branch)
                                         and any(p.startswith(i.path) and p != i.path
                                                 for p in deeper))]
     # one issue per location and message, in file order
