@@ -128,13 +128,16 @@ def _split(n: int, fraction: float, rng) -> tuple[np.ndarray, np.ndarray]:
     return perm[n_val:], perm[:n_val]
 
 
-def _objective(config, tree, modules, mlp):
+def _objective(config, tree, modules, mlp, penalty: bool = True):
+    """The mode's loss; ``penalty`` False leaves out the metric penalty (the validation
+    loss: the fit alone, comparable across penalty settings)."""
     eps = tree.regularization
     lam = {k: config.lam.get(tree.leaves[k].node, 1.0) for k in modules}
     if config.mode == "joint_space":
         return lambda data: joint_space_loss(mlp, data)
     if config.mode == "end_to_end":
-        return lambda data: end_to_end_loss(modules, data, eps, lam, config.metric_penalty)
+        rho = config.metric_penalty if penalty else 0.0
+        return lambda data: end_to_end_loss(modules, data, eps, lam, rho)
     return lambda data: independent_loss(modules, data, eps, lam)
 
 
@@ -343,8 +346,9 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
         group["lr"] = lr
     if schedule is not None and state.schedule:
         schedule.load_state_dict(state.schedule)
-    objective = _objective(config, tree, modules, mlp)
-    step_objective = _compiled(objective) if config.compile else objective
+    training = _objective(config, tree, modules, mlp)
+    step_objective = _compiled(training) if config.compile else training
+    objective = _objective(config, tree, modules, mlp, penalty=False)  # validation
     val_data = data.subset(torch.as_tensor(val_idx if len(val_idx) else train_idx))
     with torch.no_grad():
         initial = float(objective(val_data))
