@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tasks"))
 
 MODES = ("end_to_end", "independent", "single_link", "joint_space")
-METRICS = ("position_error", "orientation_error", "success")
+METRICS = ("position_error", "orientation_error", "success", "reached_2x")
 TOLERANCE = 0.03  # m for points; the axes' goals are unit vectors (about rad)
 DURATION = 12.0  # s of rollout from a novel start
 NOVEL = 10
@@ -64,14 +64,17 @@ def novel_starts(name: str, tree, n: int = NOVEL, seed: int = 100) -> np.ndarray
 
 def evaluate_run(name, tree, demos, weights, mode, starts, checker) -> dict:
     from treespec.learn.joint_space import load_joint_space
-    from treespec.metrics import score_demonstrations, success_from
+    from treespec.metrics import score_demonstrations, success_from, time_to_goal
 
     kinematics = tree.compile(native=False)
     policy = load_joint_space(weights) if mode == "joint_space" else tree.compile(weights=weights)
     scores = score_demonstrations(policy, tree, demos, "panda_hand")
     outcomes = success_from(policy, tree, starts, DURATION, 0.02, TOLERANCE, checker,
                             tasks=kinematics)
-    return {"position_error": float(np.mean([s.position_error for s in scores])),
+    # off the demonstrations a policy may approach slowly: when does it get there, if by 2x
+    times = time_to_goal(policy, tree, starts, 2 * DURATION, 0.02, TOLERANCE, tasks=kinematics)
+    return {"reached_2x": float(np.mean(np.isfinite(times))),
+            "time_to_goal": float(np.median(times)),"position_error": float(np.mean([s.position_error for s in scores])),
             "orientation_error": float(np.mean([s.orientation_error for s in scores])),
             "success": float(np.mean([o.success for o in outcomes])),
             "reached": float(np.mean([o.reached for o in outcomes])),
@@ -133,8 +136,8 @@ def summarise(rows: list[dict]) -> dict:
 
 
 def table(summary: dict) -> str:
-    lines = ["| task | mode | position error (m) | orientation error (rad) | success |",
-             "|---|---|---|---|---|"]
+    lines = ["| task | mode | position error (m) | orientation error (rad) | success | "
+             "goals reached by 2x the horizon |", "|---|---|---|---|---|---|"]
     tasks = sorted({k[0] for k in summary})
     for t in tasks:
         for mode in MODES:

@@ -172,3 +172,21 @@ def test_rollout_explain_writes_leaf_shares_and_goal_distances(runner, tmp_path)
     for i in (0, len(table) // 2, len(table) - 1):
         hand = policy.task("hand", traj[i])[0]
         assert table[i, k] == pytest.approx(np.linalg.norm(hand - [0.45, 0.4, 0.3]), rel=1e-5)
+
+
+def test_time_to_goal_is_the_first_check_within_tolerance():
+    from treespec.metrics import goal_errors, time_to_goal
+
+    tree = load(ROOT / "examples" / "panda_reach.yaml")
+    policy = tree.compile()
+    starts = np.array([[0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785],
+                       [0.3, -0.5, 0.2, -2.0, 0.1, 1.8, 0.785]])
+    times = time_to_goal(policy, tree, starts, 4.0, 0.02, 0.02, every=5)
+    never = time_to_goal(policy, tree, starts, 4.0, 0.02, 1e-9, every=5)
+    assert np.isfinite(times).all() and np.isinf(never).all()
+    traj = rollout(policy, starts, 4.0, 0.02)
+    for i, t in enumerate(times):
+        k = int(round(t / 0.02))
+        assert k > 0 and k % 5 == 0
+        assert max(goal_errors(policy, tree, traj[k, i]).values()) <= 0.02
+        assert max(goal_errors(policy, tree, traj[k - 5, i]).values()) > 0.02

@@ -130,3 +130,18 @@ def success_from(policy, tree, starts: np.ndarray, duration: float, dt: float,
         outcomes.append(Outcome(all(e <= tolerance for e in errors.values()), free,
                                 within_limits(tree.robot, path), errors))
     return outcomes
+
+
+def time_to_goal(policy, tree, starts: np.ndarray, duration: float, dt: float,
+                 tolerance: float, tasks=None, every: int = 10, **params) -> np.ndarray:
+    """Per start, the first time (s) at which every goal is within ``tolerance``, checked
+    every ``every`` steps of an rk4 rollout of ``duration``; inf where none is."""
+    traj = rollout(policy, np.atleast_2d(starts), duration, dt, "rk4", **params)
+    out = np.full(traj.shape[1], np.inf)
+    for i in range(traj.shape[1]):
+        for k in range(0, traj.shape[0], every):
+            errors = goal_errors(tasks or policy, tree, traj[k, i], **params)
+            if all(e <= tolerance for e in errors.values()):
+                out[i] = k * dt
+                break
+    return out
