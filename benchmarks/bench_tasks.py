@@ -74,7 +74,8 @@ def evaluate_run(name, tree, demos, weights, mode, starts, checker) -> dict:
     # off the demonstrations a policy may approach slowly: when does it get there, if by 2x
     times = time_to_goal(policy, tree, starts, 2 * DURATION, 0.02, TOLERANCE, tasks=kinematics)
     return {"reached_2x": float(np.mean(np.isfinite(times))),
-            "time_to_goal": float(np.median(times)),"position_error": float(np.mean([s.position_error for s in scores])),
+            "time_to_goal": float(np.median(times)),
+            "position_error": float(np.mean([s.position_error for s in scores])),
             "orientation_error": float(np.mean([s.orientation_error for s in scores])),
             "success": float(np.mean([o.success for o in outcomes])),
             "reached": float(np.mean([o.reached for o in outcomes])),
