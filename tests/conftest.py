@@ -44,3 +44,26 @@ def runner() -> CliRunner:
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(0)
+
+
+def validate_edited(runner, tmp_path, text: str, old: str, new: str):
+    """``treespec validate`` on ``text`` with ``old`` replaced by ``new``: (result, text, file)."""
+    from treespec.cli import cli
+
+    assert old in text
+    edited = text.replace(old, new, 1)
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(edited)
+    return runner.invoke(cli, ["validate", str(spec)]), edited, spec
+
+
+def assert_located(result, text: str, needle: str, spec, message: str) -> None:
+    """Exit 2, the first line at FILE:LINE:COL of ``needle`` in ``text``, ``message``, no
+    traceback."""
+    assert result.exit_code == 2, result.output
+    offset = text.index(needle)
+    line = text.count("\n", 0, offset) + 1
+    col = offset - (text.rfind("\n", 0, offset) + 1) + 1
+    first = result.stderr.splitlines()[0]
+    assert first.startswith(f"{spec}:{line}:{col}: "), first
+    assert message in result.stderr and "Traceback" not in result.stderr

@@ -11,7 +11,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import central_jacobian, tree_from_text
+from conftest import assert_located, central_jacobian, tree_from_text, validate_edited
 
 from treespec import load as treespec_load
 from treespec.errors import SpecError, TreespecError
@@ -326,24 +326,9 @@ BAD = {  # change of the Panda spec, the text the error points at, the message
 
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_bad_collision_input_is_located(case, runner, tmp_path):
-    from treespec.cli import cli
-
     (old, new), needle, message = BAD[case]
-    assert old in PANDA
-    text = PANDA.replace(old, new, 1)
-    spec = tmp_path / "spec.yaml"
-    spec.write_text(text)
-    result = runner.invoke(cli, ["validate", str(spec)])
-    if message is None:  # a harmless rewrite: still valid
-        assert result.exit_code == 0, result.output
-        return
-    assert result.exit_code == 2, result.output
-    offset = text.index(needle)
-    line = text.count("\n", 0, offset) + 1
-    col = offset - (text.rfind("\n", 0, offset) + 1) + 1
-    first = result.stderr.splitlines()[0]
-    assert first.startswith(f"{spec}:{line}:{col}: "), first
-    assert message in result.stderr and "Traceback" not in result.stderr
+    result, text, spec = validate_edited(runner, tmp_path, PANDA, old, new)
+    assert_located(result, text, needle, spec, message)
 
 
 def test_a_start_inside_an_obstacle_gets_a_finite_velocity_that_points_out():

@@ -6,10 +6,8 @@ import shutil
 
 import numpy as np
 import pytest
-from conftest import tree_from_text
+from conftest import assert_located, tree_from_text, validate_edited
 from scipy.spatial.transform import Rotation
-
-from treespec.cli import cli
 
 SPEC = """
 treespec: 1
@@ -75,10 +73,10 @@ def test_python_native_and_exported_c_agree_as_the_pose_moves(rng, tmp_path):
 
 
 BAD = {  # the change, the text the error points at, the message
-    "non_unit": (("0.0, 1.0, 0.0, 0.0]", "0.0, 1.1, 0.0, 0.0]"), "goal: [0.5",
+    "non_unit": (("0.0, 1.0, 0.0, 0.0]", "0.0, 1.1, 0.0, 0.0]"), "[0.5, 0.2, 0.3,",
                  "is not of unit length"),
     "length": (("0.5, 0.2, 0.3, 0.0, 1.0, 0.0, 0.0]", "0.5, 0.2, 0.3, 0.0, 1.0, 0.0]"),
-               "goal: [0.5", "7 numbers"),
+               "[0.5, 0.2, 0.3,", "7 numbers"),
     "nan": (("0.0, 1.0, 0.0, 0.0]", "0.0, .nan, 0.0, 0.0]"), ".nan", "finite number"),
     "both": (("{pose: $goal, axis: [0, 0, 1]}", "{pose: $goal, axis: [0, 0, 1], offset: [0, 0, "
               "0]}"), "{pose: $goal, axis", "not both"),
@@ -90,12 +88,5 @@ BAD = {  # the change, the text the error points at, the message
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_a_bad_goal_pose_is_located(case, runner, tmp_path):
     (old, new), needle, message = BAD[case]
-    assert old in SPEC
-    text = SPEC.replace(old, new, 1)
-    (tmp_path / "s.yaml").write_text(text)
-    result = runner.invoke(cli, ["validate", str(tmp_path / "s.yaml")])
-    assert result.exit_code == 2, result.output
-    offset = text.index(needle)
-    line = text.count("\n", 0, offset) + 1
-    assert result.stderr.startswith(f"{tmp_path / 's.yaml'}:{line}:"), result.stderr
-    assert message in result.stderr and "Traceback" not in result.stderr
+    result, text, spec = validate_edited(runner, tmp_path, SPEC, old, new)
+    assert_located(result, text, needle, spec, message)

@@ -54,7 +54,8 @@ def _pydantic_issues(exc: ValidationError, smap: SourceMap) -> list[Issue]:
     # a value that may be a number, a "$name" or a pose goal fails every way; where the number
     # branch names a deeper place (the list item that is NaN), its message is the one to show
     deeper = [i.path for i in issues]
-    other_branch = ("Input should be a valid string", "Input should be a valid dictionary")
+    other_branch = ("Input should be a valid string", "Input should be a valid dictionary",
+                    "Input should be a valid number")
     issues = [i for i in issues if not (i.message.startswith(other_branch)
                                         and any(p.startswith(i.path) and p != i.path
                                                 for p in deeper))]
