@@ -216,6 +216,12 @@ class Kinematics:
         Rf, pf = ca.DM(f.placement.rotation), ca.DM(f.placement.translation)
         return R0 @ Rf, p0 + R0 @ pf, f.parentJoint
 
+    def point(self, frame: str, offset) -> tuple[ca.SX, ca.SX]:
+        """World position (3) of a point fixed in a named frame, and its Jacobian (3 x dof)."""
+        R, p, jid = self.frame(frame)
+        z = p + R @ ca.DM(offset)
+        return z, self.point_jacobian(jid, z)
+
     def _active_chain(self, jid: int) -> list[tuple[Joint, int, float]]:
         """The joints that move joint ``jid`` with q: (joint, column in q, d value / d q)."""
         chain = [self._by_id[i] for i in self.robot.model.supports[jid] if i in self._by_id]

@@ -6,8 +6,6 @@ J[:, i] = a_i x (z - o_i) for revolute joints, a_i for prismatic ones.
 
 from __future__ import annotations
 
-import casadi as ca
-
 from .frame import FrameMap
 
 
@@ -16,6 +14,4 @@ class FramePoint(FrameMap):
     dim = 3
 
     def forward_config(self, kin, P):
-        R, p, jid = kin.frame(self.spec.frame)
-        z = p + R @ ca.DM(self.spec.offset)
-        return z, kin.point_jacobian(jid, z)
+        return kin.point(self.spec.frame, self.spec.offset)

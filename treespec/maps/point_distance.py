@@ -27,14 +27,9 @@ class PointDistance(FrameMap):
                                                      ctx.robot.frame_names)))
         return 1
 
-    def _point(self, kin, frame: str, offset):
-        R, p, jid = kin.frame(frame)
-        z = p + R @ ca.DM(offset)
-        return z, kin.point_jacobian(jid, z)
-
     def forward_config(self, kin, P):
-        za, Ja = self._point(kin, self.spec.frame, self.spec.offset)
-        zb, Jb = self._point(kin, self.spec.other_frame, self.spec.other_offset)
+        za, Ja = kin.point(self.spec.frame, self.spec.offset)
+        zb, Jb = kin.point(self.spec.other_frame, self.spec.other_offset)
         v = za - zb
         n = safe_norm(v)
         u = v / ca.sqrt(ca.fmax(ca.sumsqr(v), 1e-24))

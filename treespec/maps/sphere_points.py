@@ -20,13 +20,8 @@ class SpherePoints(EdgeMap):
         return 3 * len(self.spec.spheres)  # links were checked by the expansion
 
     def forward_config(self, kin, P):
-        zs, Js = [], []
-        for s in self.spec.spheres:
-            R, p, jid = kin.frame(s.link)
-            z = p + R @ ca.DM(s.offset)
-            zs.append(z)
-            Js.append(kin.point_jacobian(jid, z))
-        return ca.vertcat(*zs), ca.vertcat(*Js)
+        points = [kin.point(s.link, s.offset) for s in self.spec.spheres]
+        return ca.vertcat(*[z for z, _ in points]), ca.vertcat(*[J for _, J in points])
 
     def describe(self) -> str:
         links = list(dict.fromkeys(s.link for s in self.spec.spheres))
