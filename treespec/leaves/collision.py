@@ -20,6 +20,7 @@ from typing import Any
 
 import casadi as ca
 
+from ..geometry.distance import sphere_distance
 from .barrier import barrier_potential, barrier_weight
 from .base import Leaf, LeafContext
 
@@ -31,18 +32,15 @@ class Collision(Leaf):
         self.group = group
         self.objects = {o: scene[o] for o in group.obstacles}
         self.n_par = ctx.params.size
+        self._fns: dict | None = None
         super().__init__(spec, ctx)
 
     def _pair_function(self, obj: str | None, cutoff: float) -> ca.Function:
         """(x (3 or 6: both centres), r, P) -> (p, M, Phi, d) of one pair."""
         n = 3 if obj is not None else 6
         x, r, P = ca.SX.sym("x", n), ca.SX.sym("r"), ca.SX.sym("P", self.n_par)
-        if obj is not None:
-            d = self.objects[obj].distance(x, P) - r
-        else:
-            from ..geometry.distance import safe_norm
-
-            d = safe_norm(x[:3] - x[3:]) - r
+        d = self.objects[obj].distance(x, P) - r if obj is not None else \
+            sphere_distance(x[:3], x[3:], r)
         s = self.spec
         phi = barrier_potential(d, s.gain, cutoff)
         u = ca.gradient(d, x)
@@ -50,12 +48,15 @@ class Collision(Leaf):
         return ca.Function(f"pair_{obj or 'self'}", [x, r, P], [-ca.gradient(phi, x), M, phi, d])
 
     def _functions(self) -> dict:
-        out: dict = {}
-        for pair in self.group.pairs:
-            key = (pair.obj, pair.cutoff)
-            if key not in out:
-                out[key] = self._pair_function(pair.obj, pair.cutoff)
-        return out
+        """One pair Function per (object, cutoff), built once for the graph, the distances
+        and the checks alike."""
+        if self._fns is None:
+            self._fns = {}
+            for pair in self.group.pairs:
+                key = (pair.obj, pair.cutoff)
+                if key not in self._fns:
+                    self._fns[key] = self._pair_function(pair.obj, pair.cutoff)
+        return self._fns
 
     def _calls(self, z: Any, P: Any):
         fns = self._functions()
