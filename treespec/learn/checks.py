@@ -36,26 +36,33 @@ class BarrierHit:
         return text
 
 
-def _obstacle_distances(tree):
-    """(labels, cutoffs, Function q, P -> the distance of every obstacle leaf's node and
-    of every collision pair)."""
-    labels, cutoffs, parts = [], [], []
+def _at_states(tree, Q: np.ndarray, outputs) -> np.ndarray:
+    """``outputs(z, P)`` (node coordinates -> a column of distances) at every state of Q
+    (N, dof), the parameters at their defaults: (rows, N)."""
     q = ca.SX.sym("q", tree.robot.dof)
     P = ca.SX.sym("P", tree.params.size)
     z, _ = forward(tree, q, P)
+    f = ca.Function("distances", [q, P], [outputs(z, P)])
+    return np.asarray(f.map(len(Q))(Q.T, np.tile(tree.params.defaults[:, None], len(Q))))
+
+
+def _obstacle_distances(tree):
+    """(labels, cutoffs, outputs): the distance of every obstacle leaf's node and of every
+    collision pair, as ``_at_states`` takes them; outputs None when there are none."""
+    labels, cutoffs, parts = [], [], []
     for name, leaf in tree.leaves.items():
         if leaf.type == "obstacle":
             labels.append(name)
             cutoffs.append(leaf.spec.cutoff)
-            parts.append(z[leaf.node][0])
+            parts.append(lambda z, P, leaf=leaf: z[leaf.node][0])
         elif name in tree.groups:
             g = tree.groups[name]
             labels += [f"{name}: {p.label(g.spheres)}" for p in g.pairs]
             cutoffs += [p.cutoff for p in g.pairs]
-            parts.append(leaf.distances(z[leaf.node], P))
+            parts.append(lambda z, P, leaf=leaf: leaf.distances(z[leaf.node], P))
     if not parts:
         return [], [], None
-    return labels, cutoffs, ca.Function("distances", [q, P], [ca.vertcat(*parts)])
+    return labels, cutoffs, lambda z, P: ca.vertcat(*[part(z, P) for part in parts])
 
 
 def barrier_hits(tree, demos) -> list[BarrierHit]:
@@ -65,9 +72,9 @@ def barrier_hits(tree, demos) -> list[BarrierHit]:
     Q = np.concatenate([d.q for d in demos])
     where = [f"{d.name}[{k}]" for d in demos for k in range(len(d.q))]
     rows: dict[str, list] = {}
-    labels, cutoffs, f = _obstacle_distances(tree)
-    if f is not None:
-        D = np.asarray(f.map(len(Q))(Q.T, np.tile(tree.params.defaults[:, None], len(Q))))
+    labels, cutoffs, outputs = _obstacle_distances(tree)
+    if outputs is not None:
+        D = _at_states(tree, Q, outputs)
         for i, label in enumerate(labels):
             rows.setdefault(label, []).append((D[i], cutoffs[i]))
     for name, leaf in tree.leaves.items():
@@ -117,14 +124,10 @@ def clearances(tree, demos, margin: float = 0.8) -> list[Clearance]:
         return []
     Q = np.concatenate([d.q for d in demos])
     where = [f"{d.name}[{k}]" for d in demos for k in range(len(d.q))]
-    q = ca.SX.sym("q", tree.robot.dof)
-    P = ca.SX.sym("P", tree.params.size)
-    z, _ = forward(tree, q, P)
     out = []
     for name, g in tree.groups.items():
         leaf = tree.leaves[name]
-        f = ca.Function("d", [q, P], [leaf.distances(z[leaf.node], P)])
-        D = np.asarray(f.map(len(Q))(Q.T, np.tile(tree.params.defaults[:, None], len(Q))))
+        D = _at_states(tree, Q, lambda z, P, leaf=leaf: leaf.distances(z[leaf.node], P))
         for obj in g.obstacles:
             rows = [k for k, p in enumerate(g.pairs) if p.obj == obj]
             sub = D[rows]
