@@ -197,10 +197,7 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
                                    weight_decay=weight_decay, metric_penalty=metric_penalty,
                                    seed=seed,
                                    single_link=single_link, compile=compile_, device=device)
-    path = demos or (tree.source.base_dir / tree.source.spec.train.demos
-                     if tree.source.spec.train.demos else None)
-    if path is None:
-        raise TreespecError("no demonstrations: give --demos or set train.demos in the spec")
+    path = _demos_path(tree, demos)
     from .learn.data import build_training_data
 
     loaded = _load_demos(tree, path)  # read once: for the report and for training
@@ -250,10 +247,7 @@ def clearance(spec: Path, demos: Path | None, margin: float) -> None:
     tree = load(spec)
     if not tree.groups:
         raise TreespecError(f"{spec}: the spec has no collision leaf")
-    path = demos or (tree.source.base_dir / tree.source.spec.train.demos
-                     if tree.source.spec.train.demos else None)
-    if path is None:
-        raise TreespecError("no demonstrations: give --demos or set train.demos in the spec")
+    path = _demos_path(tree, demos)
     rows = clearances(tree, _load_demos(tree, path), margin)
     for row in rows:
         click.echo(row.describe())
@@ -263,6 +257,15 @@ def clearance(spec: Path, demos: Path | None, margin: float) -> None:
         if lower:
             text = ", ".join(f"{o}: {c:g}" for o, c in lower.items())
             click.echo(f"{leaf}: cutoffs: {{{text}}}")
+
+
+def _demos_path(tree, demos: Path | None) -> Path:
+    """``--demos``, else the spec's ``train.demos`` (relative to the spec)."""
+    if demos is not None:
+        return demos
+    if not tree.source.spec.train.demos:
+        raise TreespecError("no demonstrations: give --demos or set train.demos in the spec")
+    return tree.source.base_dir / tree.source.spec.train.demos
 
 
 def _load_demos(tree, path: Path | None):
