@@ -118,11 +118,7 @@ def expand_collisions(spec, smap, frames: list[str]) -> dict[str, CollisionGroup
                                            stray[0], group.obstacles), at_key=True))
         first: dict[str, int] = {}
         for b in bodies:
-            body = spec.bodies[b]
-            group.bodies[b] = len(body.spheres)
-            first[b] = len(group.spheres)
-            for i, s in enumerate(body.spheres):
-                group.spheres.append(Sphere(b, i, body.link, tuple(s.offset), s.radius))
+            _add_body(group, first, b, spec.bodies[b])
         for obj in group.obstacles:
             cutoff = lspec.cutoffs.get(obj, lspec.cutoff)
             group.pairs += [Pair(k, obj, None, s.radius, cutoff)
@@ -130,6 +126,14 @@ def expand_collisions(spec, smap, frames: list[str]) -> dict[str, CollisionGroup
         _self_pairs(spec, smap, name, lspec, group, first)
         groups[name] = group
     return groups
+
+
+def _add_body(group: CollisionGroup, first: dict[str, int], name: str, body) -> None:
+    """Append a body's spheres to the group; ``first[name]``: the index of its first."""
+    first[name] = len(group.spheres)
+    group.bodies[name] = len(body.spheres)
+    group.spheres += [Sphere(name, i, body.link, tuple(s.offset), s.radius)
+                      for i, s in enumerate(body.spheres)]
 
 
 def _self_pairs(spec, smap, name, lspec, group: CollisionGroup, first: dict[str, int]) -> None:
@@ -144,10 +148,7 @@ def _self_pairs(spec, smap, name, lspec, group: CollisionGroup, first: dict[str,
             raise SpecError(smap.issue(where, why))
         for n in (a, b):  # a body kept off another one only: its spheres, no object pairs
             if n not in first:
-                first[n] = len(group.spheres)
-                group.bodies[n] = len(spec.bodies[n].spheres)
-                group.spheres += [Sphere(n, i, spec.bodies[n].link, tuple(s.offset), s.radius)
-                                  for i, s in enumerate(spec.bodies[n].spheres)]
+                _add_body(group, first, n, spec.bodies[n])
         if frozenset((a, b)) in seen:
             raise SpecError(smap.issue(where, f"the pair [{a}, {b}] is listed twice"))
         seen.add(frozenset((a, b)))

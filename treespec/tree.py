@@ -180,15 +180,14 @@ def build_tree(loaded: LoadedSpec, urdf: Path | None = None) -> Tree:
     params = Params(spec.parameters)
     scene = build_scene(spec.scene, params, smap)
     groups = expand_collisions(spec, smap, robot.frame_names)
-    spec_nodes = spec.nodes
     nodes = {"root": Node("root", robot.dof)}
     for name, group in groups.items():  # the stacked sphere centres of each collision leaf
         ctx = MapContext(robot, params, smap, ("leaves", name), "root", robot.dof, scene)
         nodes[group.node] = Node(group.node, 3 * len(group.spheres), "root",
                                  SpherePoints(group, ctx))
         nodes["root"].children.append(group.node)
-    for name in _order(spec_nodes, smap):
-        nspec = spec_nodes[name]
+    for name in _order(spec.nodes, smap):
+        nspec = spec.nodes[name]
         parent = nodes[nspec.parent]
         ctx = MapContext(robot, params, smap, ("nodes", name, "map"), parent.name, parent.dim,
                          scene)
@@ -198,25 +197,19 @@ def build_tree(loaded: LoadedSpec, urdf: Path | None = None) -> Tree:
     leaves: dict[str, Leaf] = {}
     issues = []
     for name, lspec in spec.leaves.items():
-        if name in groups:
-            group = groups[name]
-            lctx = LeafContext(robot, params, smap, ("leaves", name), group.node,
-                               nodes[group.node].dim)
-            leaves[name] = Collision(lspec, lctx, group, scene)
-            nodes[group.node].leaves.append(name)
+        on = groups[name].node if name in groups else lspec.node
+        if on not in nodes:
+            issues.append(smap.issue(("leaves", name, "node"), f"unknown node '{on}'"
+                                     + did_you_mean(on, nodes)))
             continue
-        if lspec.node not in nodes:
-            issues.append(smap.issue(("leaves", name, "node"), f"unknown node '{lspec.node}'"
-                                     + did_you_mean(lspec.node, nodes)))
-            continue
-        lctx = LeafContext(robot, params, smap, ("leaves", name), lspec.node,
-                           nodes[lspec.node].dim)
+        lctx = LeafContext(robot, params, smap, ("leaves", name), on, nodes[on].dim)
         try:
-            leaves[name] = LEAVES[lspec.type](lspec, lctx)
+            leaves[name] = Collision(lspec, lctx, groups[name], scene) if name in groups \
+                else LEAVES[lspec.type](lspec, lctx)
         except SpecError as exc:
             issues.extend(exc.issues)
             continue
-        nodes[lspec.node].leaves.append(name)
+        nodes[on].leaves.append(name)
     if issues:
         raise SpecError(issues)
     return Tree(spec.name, robot, params, spec.root.regularization, nodes, leaves, loaded, scene,
