@@ -19,6 +19,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
@@ -26,7 +27,9 @@ ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
 from treespec.demonstrator import Demonstrator, Intent  # noqa: E402
+from treespec.geometry.distance import rotation_rpy  # noqa: E402
 from treespec.learn.demos import save_demos_npz  # noqa: E402
+from treespec.metrics import quaternions  # noqa: E402
 from treespec.scene import CollisionChecker  # noqa: E402
 from treespec.spec import load_spec_text  # noqa: E402
 from treespec.tree import build_tree  # noqa: E402
@@ -104,10 +107,8 @@ EVERY_OBJECT = "  keep_out: {type: collision}"
 
 def quaternion_rpy(rpy) -> np.ndarray:
     """(w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = (0.5 * a for a in rpy)
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+    x, y, z, w = quaternions(np.array(ca.DM(rotation_rpy(ca.DM(rpy)))))
+    return np.array([w, x, y, z])
 
 
 def collision_leaf(rows) -> str:
