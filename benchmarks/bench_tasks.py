@@ -35,6 +35,7 @@ MODES = ("end_to_end", "independent", "single_link", "joint_space")
 METRICS = ("position_error", "orientation_error", "success", "reached_2x")
 TOLERANCE = 0.03  # m for points; the axes' goals are unit vectors (about rad)
 DURATION = 12.0  # s of rollout from a novel start
+DT = 0.02  # s, its step
 NOVEL = 10
 
 
@@ -64,15 +65,17 @@ def novel_starts(name: str, tree, n: int = NOVEL, seed: int = 100) -> np.ndarray
 
 def evaluate_run(name, tree, demos, weights, mode, starts, checker) -> dict:
     from treespec.learn.joint_space import load_joint_space
-    from treespec.metrics import score_demonstrations, success_from, time_to_goal
+    from treespec.metrics import first_within, judge, score_demonstrations
+    from treespec.rollout import rollout
 
     kinematics = tree.compile(native=False)
     policy = load_joint_space(weights) if mode == "joint_space" else tree.compile(weights=weights)
     scores = score_demonstrations(policy, tree, demos, "panda_hand")
-    outcomes = success_from(policy, tree, starts, DURATION, 0.02, TOLERANCE, checker,
-                            tasks=kinematics)
-    # off the demonstrations a policy may approach slowly: when does it get there, if by 2x
-    times = time_to_goal(policy, tree, starts, 2 * DURATION, 0.02, TOLERANCE, tasks=kinematics)
+    # one rollout to twice the horizon: success is judged at the horizon, and off the
+    # demonstrations a policy may approach slowly: when does it get there, if by 2x
+    traj = rollout(policy, starts, 2 * DURATION, DT, "rk4")
+    outcomes = judge(kinematics, tree, traj[:int(round(DURATION / DT)) + 1], TOLERANCE, checker)
+    times = first_within(kinematics, tree, traj, DT, TOLERANCE)
     return {"reached_2x": float(np.mean(np.isfinite(times))),
             "time_to_goal": float(np.median(times)),
             "position_error": float(np.mean([s.position_error for s in scores])),

@@ -122,10 +122,17 @@ def success_from(policy, tree, starts: np.ndarray, duration: float, dt: float,
     none (the joint-space baseline); default ``policy`` itself.
     """
     traj = rollout(policy, np.atleast_2d(starts), duration, dt, "rk4", **params)
+    return judge(tasks or policy, tree, traj, tolerance, checker, **params)
+
+
+def judge(tasks, tree, traj: np.ndarray, tolerance: float, checker=None,
+          **params) -> list[Outcome]:
+    """The outcome of each rollout of ``traj`` (T, N, dof): goals at its end, collisions
+    along it, joint limits."""
     outcomes = []
     for i in range(traj.shape[1]):
         path = traj[:, i]
-        errors = goal_errors(tasks or policy, tree, path[-1], **params)
+        errors = goal_errors(tasks, tree, path[-1], **params)
         free = checker is None or checker.first_collision(path) is None
         outcomes.append(Outcome(all(e <= tolerance for e in errors.values()), free,
                                 within_limits(tree.robot, path), errors))
@@ -137,10 +144,17 @@ def time_to_goal(policy, tree, starts: np.ndarray, duration: float, dt: float,
     """Per start, the first time (s) at which every goal is within ``tolerance``, checked
     every ``every`` steps of an rk4 rollout of ``duration``; inf where none is."""
     traj = rollout(policy, np.atleast_2d(starts), duration, dt, "rk4", **params)
+    return first_within(tasks or policy, tree, traj, dt, tolerance, every, **params)
+
+
+def first_within(tasks, tree, traj: np.ndarray, dt: float, tolerance: float,
+                 every: int = 10, **params) -> np.ndarray:
+    """Per rollout of ``traj`` (T, N, dof), the first checked time with every goal within
+    ``tolerance`` (every ``every`` steps of ``dt``); inf where none is."""
     out = np.full(traj.shape[1], np.inf)
     for i in range(traj.shape[1]):
         for k in range(0, traj.shape[0], every):
-            errors = goal_errors(tasks or policy, tree, traj[k, i], **params)
+            errors = goal_errors(tasks, tree, traj[k, i], **params)
             if all(e <= tolerance for e in errors.values()):
                 out[i] = k * dt
                 break
