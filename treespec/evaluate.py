@@ -107,12 +107,12 @@ def explain_rollout(tree, policy, traj: np.ndarray, dt: float, params: dict, out
     """Which leaf is in charge where: along one rollout (T, dof), each leaf's share of
     the root metric, tr(J_k^T M_k J_k) / tr(M_r), and each goal's distance |z_k - goal_k|
     (the leaves with a goal), as ``explain.csv`` and ``explain.png``."""
+    from .metrics import goal_errors
     from .plots import plot_explain
 
-    pvec = tree.params.pack(params) if params else tree.params.defaults
     steps = np.arange(0, traj.shape[0], stride)
     names = list(tree.leaves)
-    goals = {k: leaf for k, leaf in tree.leaves.items() if hasattr(leaf, "goal")}
+    goals = list(goal_errors(policy, tree, traj[0], **params))
     share = np.zeros((len(steps), len(names)))
     dist = np.zeros((len(steps), len(goals)))
     for i, s in enumerate(steps):
@@ -120,15 +120,13 @@ def explain_rollout(tree, policy, traj: np.ndarray, dt: float, params: dict, out
         total = float(np.trace(policy.terms(q, **params)[0]))
         for j, k in enumerate(names):
             share[i, j] = float(np.trace(policy.leaf(k, q, **params)[1])) / max(total, 1e-300)
-        for j, leaf in enumerate(goals.values()):
-            z = policy.task(leaf.node, q, **params)[0]
-            dist[i, j] = float(np.linalg.norm(z - leaf.goal.numeric(pvec)))
+        dist[i] = list(goal_errors(policy, tree, q, **params).values())
     t = steps * dt
     header = ["t", *(f"share_{k}" for k in names), *(f"distance_{k}" for k in goals)]
     table = np.column_stack([t, share, dist])
     csv = out / "explain.csv"
     np.savetxt(csv, table, delimiter=",", header=",".join(header), comments="", fmt="%.6g")
-    png = plot_explain(t, share, names, dist, list(goals), out / "explain.png")
+    png = plot_explain(t, share, names, dist, goals, out / "explain.png")
     return [csv, png]
 
 
