@@ -116,7 +116,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         os.environ["TREESPEC_CACHE"] = str(folder / "cache")  # every C build counted, cold
-        probe = replace(moving[-1], link=moving[-1].link, spheres=moving[-1].spheres[:1])
+        probe = replace(moving[-1], spheres=moving[-1].spheres[:1])
         (folder / "arm.yaml").write_text(bodies_yaml(moving) + bodies_yaml(
             [probe]).split("bodies:\n", 1)[1].replace(f"  {probe.link}:", "  probe:", 1))
         links = [f.link for f in moving]

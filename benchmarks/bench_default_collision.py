@@ -30,11 +30,11 @@ from treespec.scene import CollisionChecker
 TASKS = ("inspection", "placing1", "placing2")
 
 
-def default_text(task: str, with_leaf: bool, every_object: bool = False) -> str:
-    """The task's spec without its learned leaves, and without its collision leaf unless
-    ``with_leaf`` (the leaf's entry and the comment above it); ``every_object``: the
-    leaf against every scene object at the default cutoff, as before ``treespec
-    clearance``."""
+def default_text(task: str, leaf: str) -> str:
+    """The task's spec without its learned leaves; ``leaf``: "spec" keeps its collision
+    leaf, "none" removes it (the entry and the comment above it), "all" puts one against
+    every scene object at the default cutoff in its place (as before ``treespec
+    clearance``)."""
     text = (ROOT / "tasks" / f"{task}.yaml").read_text()
     kept, dropping = [], False
     for line in text.splitlines():  # a learned leaf's entry, and its continuation lines
@@ -43,10 +43,10 @@ def default_text(task: str, with_leaf: bool, every_object: bool = False) -> str:
             kept.append(line)
     text = "\n".join(kept)
     text = re.sub(r"^train:.*?(?=^\S)", "", text, flags=re.S | re.M)
-    if not with_leaf or every_object:
+    if leaf != "spec":
         text = re.sub(r"(^  #[^\n]*\n)*^  keep_out:.*?(?=^  \S|^\S)", "", text,
                       flags=re.S | re.M)
-    if every_object:
+    if leaf == "all":
         text = text.replace("leaves:\n", "leaves:\n  keep_out: {type: collision}\n", 1)
     return text.replace("../examples/", str(ROOT / "examples") + "/") + "\n"
 
@@ -64,10 +64,9 @@ def main() -> None:
             base = treespec.load(ROOT / "tasks" / f"{task}.yaml")
             starts = novel_starts(task, base)
             checker = CollisionChecker.from_tree(base)
-            for label, with_leaf, every in (("none", False, False), ("spec", True, False),
-                                            ("all", True, True)):
+            for label in ("none", "spec", "all"):
                 spec = folder / f"{task}.yaml"
-                spec.write_text(default_text(task, with_leaf, every))
+                spec.write_text(default_text(task, label))
                 t0 = time.perf_counter()
                 tree = treespec.load(spec)
                 policy = tree.compile()
