@@ -73,7 +73,7 @@ def main() -> None:
                            "train_s": round(time.perf_counter() - t0, 1),
                            "share": round(metric_share(tree, result.weights, data), 2)}
                     row.update({k: round(v, 4) for k, v in evaluate_run(
-                        name, tree, demos, result.weights, "end_to_end", starts,
+                        tree, demos, tree.compile(weights=result.weights), starts,
                         checker).items()})
                 print(json.dumps(row), flush=True)
 

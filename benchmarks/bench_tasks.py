@@ -31,8 +31,9 @@ from _report import write_block
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tasks"))
 
-MODES = ("end_to_end", "independent", "single_link", "joint_space")
-METRICS = ("position_error", "orientation_error", "success", "reached_2x")
+MODES = ("default", "end_to_end", "independent", "single_link", "joint_space")
+TRAINED = MODES[1:]  # "default": the spec without its learned leaves, nothing trained
+METRICS = ("position_error", "orientation_error", "success", "reached_2x", "train_seconds")
 TOLERANCE = 0.03  # m for points; the axes' goals are unit vectors (about rad)
 DURATION = 12.0  # s of rollout from a novel start
 DT = 0.02  # s, its step
@@ -40,36 +41,49 @@ NOVEL = 10
 
 
 def novel_starts(name: str, tree, n: int = NOVEL, seed: int = 100) -> np.ndarray:
-    """Starts the demonstrations never used: the start region widened by half, new
-    null-space preferences; collision-free and inside the limits."""
-    from make_demos import REST, TASKS
+    """Starts the demonstrations never used: the start region widened by half, wider
+    yaws, new null-space preferences; each is where a demonstration of its own would
+    start (settled by the demonstrator's IK) and one the demonstrator completes the task
+    from (collision-free, inside the limits with its clearance), so that every start
+    has a way to the goal: an IK branch whose wrist cannot turn to the goal pose inside
+    the joint limits is not a start of this task."""
+    from make_demos import TASKS, preference
 
-    from treespec.demonstrator import Demonstrator
+    from treespec.demonstrator import Demonstrator, Intent
     from treespec.scene import CollisionChecker
 
     task = TASKS[name]
-    checker = CollisionChecker.from_tree(tree)
-    dem = Demonstrator(tree, checker=checker)
+    dem = Demonstrator(tree, checker=CollisionChecker.from_tree(tree))
     rng = np.random.default_rng(seed)
-    out = []
-    while len(out) < n:
-        pref = REST + rng.uniform(-0.7, 0.7, 7) * np.array([1, 0.3, 1, 0.3, 1, 0.3, 1])
+    out: list[np.ndarray] = []
+    for _ in range(50 * n):
+        if len(out) == n:
+            return np.array(out)
+        pref = preference(rng)
         pos = np.array(task["start"]) + rng.uniform(-1.5, 1.5, 3) * task["spread"]
         rpy = task["start_rpy"] + np.array([0.0, 0.0, rng.uniform(-0.45, 0.45)])
-        q = dem.settle(pos, rpy, pref, pref)
-        inside = np.all(q > tree.robot.lower + 0.05) and np.all(q < tree.robot.upper - 0.05)
-        if inside and not checker.collides(q):
-            out.append(q)
-    return np.array(out)
+        intent = Intent(pos, [np.array(v) for v in task["via"]], np.array(task["goal"]), rpy,
+                        task["goal_rpy"], task["duration"], pref)
+        demo = dem.run(intent, pref)
+        if not dem.check(demo):
+            out.append(demo.q[0])
+    raise RuntimeError(f"{name}: the demonstrator completes the task from too few starts")
 
 
-def evaluate_run(name, tree, demos, weights, mode, starts, checker) -> dict:
+def trained_policy(tree, weights, mode: str):
     from treespec.learn.joint_space import load_joint_space
+
+    return load_joint_space(weights) if mode == "joint_space" else tree.compile(weights=weights)
+
+
+def evaluate_run(tree, demos, policy, starts, checker) -> dict:
+    """``policy`` against the task ``tree``'s demonstrations and from the novel starts;
+    success is judged on the task's goals (every goal of ``tree``, the learned leaves'
+    included, whatever the policy has)."""
     from treespec.metrics import first_within, judge, score_demonstrations
     from treespec.rollout import rollout
 
     kinematics = tree.compile(native=False)
-    policy = load_joint_space(weights) if mode == "joint_space" else tree.compile(weights=weights)
     scores = score_demonstrations(policy, tree, demos, "panda_hand")
     # one rollout to twice the horizon: success is judged at the horizon, and off the
     # demonstrations a policy may approach slowly: when does it get there, if by 2x
@@ -86,12 +100,14 @@ def evaluate_run(name, tree, demos, weights, mode, starts, checker) -> dict:
 
 
 def run(tasks, seeds, epochs, modes=MODES, progress=False) -> list[dict]:
-    """Train and evaluate; one row per (task, mode, seed)."""
+    """Train and evaluate; one row per (task, mode, seed). The default mode trains
+    nothing, so it has one row per task (seed 0)."""
     from treespec import load
     from treespec.learn.data import build_training_data
     from treespec.learn.demos import load_spec_demos
     from treespec.learn.train import TrainConfig, train
     from treespec.scene import CollisionChecker
+    from treespec.tree import hand_designed
 
     rows = []
     for name in tasks:
@@ -100,9 +116,16 @@ def run(tasks, seeds, epochs, modes=MODES, progress=False) -> list[dict]:
         data = build_training_data(tree, demos)
         starts = novel_starts(name, tree)
         checker = CollisionChecker.from_tree(tree)
+        if "default" in modes:
+            row = {"task": name, "mode": "default", "seed": 0, "train_seconds": 0.0,
+                   "epochs": 0}
+            row.update(evaluate_run(tree, demos, hand_designed(tree).compile(), starts,
+                                    checker))
+            rows.append(row)
+            print(json.dumps(row), flush=True)
         for seed in range(seeds):
             reseed(tree, seed)
-            for mode in modes:
+            for mode in (m for m in modes if m != "default"):
                 with tempfile.TemporaryDirectory() as tmp:
                     config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs,
                                                    seed=seed, progress=progress)
@@ -111,8 +134,8 @@ def run(tasks, seeds, epochs, modes=MODES, progress=False) -> list[dict]:
                     row = {"task": name, "mode": mode, "seed": seed,
                            "train_seconds": time.perf_counter() - t0,
                            "epochs": len(result.history)}
-                    row.update(evaluate_run(name, tree, demos, result.weights, mode, starts,
-                                            checker))
+                    row.update(evaluate_run(tree, demos, trained_policy(
+                        tree, result.weights, mode), starts, checker))
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     return rows
@@ -141,7 +164,7 @@ def summarise(rows: list[dict]) -> dict:
 
 def table(summary: dict) -> str:
     lines = ["| task | mode | position error (m) | orientation error (rad) | success | "
-             "goals reached by 2x the horizon |", "|---|---|---|---|---|---|"]
+             "goals reached by 2x the horizon | training (s) |", "|---|---|---|---|---|---|---|"]
     tasks = sorted({k[0] for k in summary})
     for t in tasks:
         for mode in MODES:
@@ -150,7 +173,8 @@ def table(summary: dict) -> str:
             cells = []
             for m in METRICS:
                 med, lo, hi, _ = summary[(t, mode, m)]
-                cells.append(f"{med:.3f} [{lo:.3f}, {hi:.3f}]")
+                digits = 0 if m == "train_seconds" else 3
+                cells.append(f"{med:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]")
             lines.append(f"| {t} | {mode} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -162,10 +186,11 @@ def box_plots(rows: list[dict], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     tasks = sorted({r["task"] for r in rows})
-    fig, axes = plt.subplots(len(METRICS), len(tasks), figsize=(4 * len(tasks), 8),
+    shown = METRICS[:4]
+    fig, axes = plt.subplots(len(shown), len(tasks), figsize=(4 * len(tasks), 8),
                              squeeze=False)
     for j, t in enumerate(tasks):
-        for i, m in enumerate(METRICS):
+        for i, m in enumerate(shown):
             data = [[r[m] for r in rows if r["task"] == t and r["mode"] == mode]
                     for mode in MODES]
             ax = axes[i][j]
@@ -209,12 +234,13 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--epochs", type=int, default=60)
     parser.add_argument("--tasks", default="inspection,placing1,placing2")
+    parser.add_argument("--modes", default=",".join(MODES))
     parser.add_argument("--keep", action="store_true", help="keep the other tasks' rows of "
                         "docs/results_tasks.json (rerun some tasks only)")
     args = parser.parse_args()
     t0 = time.perf_counter()
     tasks = args.tasks.split(",")
-    rows = run(tasks, args.seeds, args.epochs)
+    rows = run(tasks, args.seeds, args.epochs, args.modes.split(","))
     if args.keep:
         old = json.loads((ROOT / "docs" / "results_tasks.json").read_text())
         rows = [r for r in old if r["task"] not in tasks] + rows

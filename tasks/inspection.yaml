@@ -28,19 +28,17 @@ leaves:
   limits: {node: root, type: joint_limits, margin: 0.05}
   # keep every link off the scene: spheres fitted by `treespec spheres`, cutoffs from
   # `treespec clearance` (the demonstrations' clearance x 0.8 where it is below 0.1 m)
-  # post_near left out: the demonstrations' spheres reach into it (they pass
-  # closer than the spheres' 2 cm overshoot), so no cutoff leaves them free
-  keep_out: {type: collision, bodies: all, obstacles: [table, post_far, bowl],
-             cutoffs: {bowl: 0.0608}}
-  learned_hand: {node: hand, type: learned, goal: {pose: $goal}, layers: 6, features: 100}
+  keep_out: {type: collision, bodies: all, obstacles: all,
+             cutoffs: {post_near: 0.0207, bowl: 0.0608}}
+  learned_hand: {node: hand, type: learned, goal: {pose: $goal}, layers: 10, features: 200}
   learned_left: {node: left_tip, type: learned, goal: {pose: $goal, offset: [-0.0002, 0.0405, 0.0079]},
-                 layers: 6, features: 100}
+                 layers: 10, features: 200}
   learned_right: {node: right_tip, type: learned, goal: {pose: $goal, offset: [-0.0002, -0.0395, 0.0079]},
-                  layers: 6, features: 100}
+                  layers: 10, features: 200}
 train: {demos: inspection_demos.npz, trim: 0.2, epochs: 150, lr: 2.0e-3, batch_size: 256,
         patience: 20, single_link: learned_hand}
 scene:
   table: {type: box, size: [1.4, 1.6, 0.05], position: [0.4, 0.0, -0.025]}
-  post_near: {type: box, size: [0.06, 0.06, 0.5], position: [0.3, 0.0, 0.25]}
-  post_far: {type: box, size: [0.06, 0.06, 0.5], position: [0.7, 0.0, 0.25]}
+  post_near: {type: box, size: [0.06, 0.06, 0.45], position: [0.3, 0.0, 0.225]}
+  post_far: {type: box, size: [0.06, 0.06, 0.45], position: [0.7, 0.0, 0.225]}
   bowl: {type: cylinder, radius: 0.07, length: 0.04, position: [0.5, 0.35, 0.02]}

@@ -35,9 +35,19 @@ from treespec.spec import load_spec_text  # noqa: E402
 from treespec.tree import build_tree  # noqa: E402
 
 REST = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+PREFERENCE_SPREAD = np.array([1.0, 0.3, 1.0, 0.3, 1.0, 0.3, 1.0])  # rad, about REST
+
+
+def preference(rng) -> np.ndarray:
+    """A demonstration's null-space preference: REST moved by up to PREFERENCE_SPREAD,
+    mostly in the joints (1, 3, 5, 7) that move the elbow along its self-motion."""
+    return REST + rng.uniform(-1.0, 1.0, 7) * PREFERENCE_SPREAD
 DOWN = np.array([np.pi, 0.0, 0.0])  # hand pointing down, fingers along y
-FORWARD = np.array([0.0, np.pi / 2, 0.0])  # hand pointing along +x
-SIDEWAYS = np.array([-np.pi / 2, np.pi / 2, 0.0])  # hand pointing along +y, fingers vertical
+# hand pointing along +x and 45 degrees down, fingers horizontal: pointing level or 20
+# degrees down, the Panda's wrist starts in branches whose way to the goal runs into
+# joint 5's or 6's limit (half the novel starts of placing1 ended there, 5 cm short)
+INTO_SHELF = np.array([0.0, 3 * np.pi / 4, 0.0])
+DOWN_TURNED = np.array([np.pi, 0.0, np.pi / 2])  # pointing down, turned a quarter about z
 TABLE = "  table: {type: box, size: [1.4, 1.6, 0.05], position: [0.4, 0.0, -0.025]}\n"
 
 TASKS = {
@@ -46,22 +56,23 @@ TASKS = {
         count=14, goal=[0.5, 0.35, 0.14], goal_rpy=DOWN,
         start=[0.45, -0.35, 0.14], start_rpy=DOWN, spread=[0.04, 0.04, 0.02],
         via=[[0.45, -0.25, 0.3], [0.5, 0.0, 0.3], [0.5, 0.25, 0.25]], duration=5.0,
-        scene=TABLE + "  post_near: {type: box, size: [0.06, 0.06, 0.5], position: [0.3, 0.0, 0.25]}\n"
-        "  post_far: {type: box, size: [0.06, 0.06, 0.5], position: [0.7, 0.0, 0.25]}\n"
+        scene=TABLE + "  post_near: {type: box, size: [0.06, 0.06, 0.45], position: [0.3, 0.0, 0.225]}\n"
+        "  post_far: {type: box, size: [0.06, 0.06, 0.45], position: [0.7, 0.0, 0.225]}\n"
         "  bowl: {type: cylinder, radius: 0.07, length: 0.04, position: [0.5, 0.35, 0.02]}\n"),
     "placing1": dict(
-        doc="From the lower shelf to the top shelf, the hand pointing into the shelf.",
-        count=9, goal=[0.62, 0.0, 0.62], goal_rpy=FORWARD,
-        start=[0.6, 0.0, 0.33], start_rpy=FORWARD, spread=[0.03, 0.08, 0.02],
-        via=[[0.45, 0.0, 0.36], [0.42, 0.0, 0.6]], duration=5.0,
-        scene=TABLE + "  lower_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.2]}\n"
-        "  upper_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.5]}\n"),
+        doc="From inside the lower shelf to the top of the shelf, the hand pointing into it.",
+        count=9, goal=[0.62, 0.0, 0.82], goal_rpy=INTO_SHELF,
+        start=[0.6, 0.0, 0.45], start_rpy=INTO_SHELF, spread=[0.03, 0.08, 0.02],
+        via=[[0.45, 0.0, 0.47], [0.43, 0.0, 0.82]], duration=5.0,
+        scene=TABLE + "  lower_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.625, 0.0, 0.32]}\n"
+        "  upper_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.625, 0.0, 0.7]}\n"),
     "placing2": dict(
-        doc="From the table, turning the hand a quarter turn to point sideways, onto a shelf.",
-        count=12, goal=[0.65, 0.1, 0.42], goal_rpy=SIDEWAYS,
-        start=[0.45, -0.3, 0.12], start_rpy=DOWN, spread=[0.04, 0.04, 0.02],
-        via=[[0.5, -0.1, 0.35]], duration=4.5,
-        scene=TABLE + "  board: {type: box, size: [0.25, 0.6, 0.02], position: [0.8, 0.1, 0.3]}\n"),
+        doc="From the table, over a wall, onto a shelf behind it, turning the hand a quarter turn.",
+        count=12, goal=[0.7, 0.1, 0.3], goal_rpy=DOWN_TURNED,
+        start=[0.35, -0.2, 0.12], start_rpy=DOWN, spread=[0.04, 0.04, 0.02],
+        via=[[0.38, -0.1, 0.58], [0.62, 0.05, 0.6]], duration=4.5,
+        scene=TABLE + "  wall: {type: box, size: [0.02, 0.8, 0.4], position: [0.5, 0.0, 0.2]}\n"
+        "  board: {type: box, size: [0.3, 0.6, 0.02], position: [0.75, 0.1, 0.2]}\n"),
 }
 
 SPEC = """# yaml-language-server: $schema=../schemas/treespec.schema.json
@@ -93,11 +104,11 @@ leaves:
   point_x: {{node: hand_x, type: attractor, goal: {{pose: $goal, axis: [1, 0, 0]}}, metric: 10.0}}
   limits: {{node: root, type: joint_limits, margin: 0.05}}
 {collision}
-  learned_hand: {{node: hand, type: learned, goal: {{pose: $goal}}, layers: 6, features: 100}}
+  learned_hand: {{node: hand, type: learned, goal: {{pose: $goal}}, layers: 10, features: 200}}
   learned_left: {{node: left_tip, type: learned, goal: {{pose: $goal, offset: {left}}},
-                 layers: 6, features: 100}}
+                 layers: 10, features: 200}}
   learned_right: {{node: right_tip, type: learned, goal: {{pose: $goal, offset: {right}}},
-                  layers: 6, features: 100}}
+                  layers: 10, features: 200}}
 train: {{demos: {name}_demos.npz, trim: 0.2, epochs: 150, lr: 2.0e-3, batch_size: 256,
         patience: 20, single_link: learned_hand}}
 scene:
@@ -148,7 +159,7 @@ def make_task(name: str, task: dict, seed: int = 0):
     while len(demos) < task["count"]:
         if rejected > 20 * task["count"]:
             raise RuntimeError(f"{name}: too many rejected demonstrations")
-        pref = REST + rng.uniform(-0.7, 0.7, 7) * np.array([1, 0.3, 1, 0.3, 1, 0.3, 1])
+        pref = preference(rng)
         start = np.array(task["start"]) + rng.uniform(-1, 1, 3) * task["spread"]
         yaw = np.array([0.0, 0.0, rng.uniform(-0.3, 0.3)])
         intent = Intent(start, [np.array(v) for v in task["via"]], np.array(task["goal"]),

@@ -1,5 +1,5 @@
 # yaml-language-server: $schema=../schemas/treespec.schema.json
-# From the lower shelf to the top shelf, the hand pointing into the shelf.
+# From inside the lower shelf to the top of the shelf, the hand pointing into it.
 # Demonstrations: placing1_demos.npz, made by make_demos.py (see docs/tasks.md).
 treespec: 1
 name: placing1
@@ -13,7 +13,7 @@ root: {regularization: 0.02}
 parameters:
   # the goal pose: the hand point's position and the hand's orientation (w, x, y, z);
   # every goal below is given in it, so one runtime goal moves them all
-  goal: [0.6200, 0.0000, 0.6200, 0.7071, 0.0000, 0.7071, 0.0000]
+  goal: [0.6200, 0.0000, 0.8200, 0.3827, 0.0000, 0.9239, 0.0000]
 nodes:
   hand: {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
   left_tip: {parent: root, map: {type: frame_point, frame: panda_leftfinger, offset: [0, 0, 0.05]}}
@@ -28,15 +28,16 @@ leaves:
   limits: {node: root, type: joint_limits, margin: 0.05}
   # keep every link off the scene: spheres fitted by `treespec spheres`, cutoffs from
   # `treespec clearance` (the demonstrations' clearance x 0.8 where it is below 0.1 m)
-  keep_out: {type: collision, bodies: all, obstacles: all}
-  learned_hand: {node: hand, type: learned, goal: {pose: $goal}, layers: 6, features: 100}
-  learned_left: {node: left_tip, type: learned, goal: {pose: $goal, offset: [-0.0010, 0.0388, 0.0062]},
-                 layers: 6, features: 100}
-  learned_right: {node: right_tip, type: learned, goal: {pose: $goal, offset: [-0.0010, -0.0412, 0.0063]},
-                  layers: 6, features: 100}
+  keep_out: {type: collision, bodies: all, obstacles: all,
+             cutoffs: {lower_board: 0.0676, upper_board: 0.0238}}
+  learned_hand: {node: hand, type: learned, goal: {pose: $goal}, layers: 10, features: 200}
+  learned_left: {node: left_tip, type: learned, goal: {pose: $goal, offset: [0.0049, 0.0409, 0.0090]},
+                 layers: 10, features: 200}
+  learned_right: {node: right_tip, type: learned, goal: {pose: $goal, offset: [0.0049, -0.0391, 0.0090]},
+                  layers: 10, features: 200}
 train: {demos: placing1_demos.npz, trim: 0.2, epochs: 150, lr: 2.0e-3, batch_size: 256,
         patience: 20, single_link: learned_hand}
 scene:
   table: {type: box, size: [1.4, 1.6, 0.05], position: [0.4, 0.0, -0.025]}
-  lower_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.2]}
-  upper_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.78, 0.0, 0.5]}
+  lower_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.625, 0.0, 0.32]}
+  upper_board: {type: box, size: [0.25, 0.6, 0.02], position: [0.625, 0.0, 0.7]}

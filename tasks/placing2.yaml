@@ -1,5 +1,5 @@
 # yaml-language-server: $schema=../schemas/treespec.schema.json
-# From the table, turning the hand a quarter turn to point sideways, onto a shelf.
+# From the table, over a wall, onto a shelf behind it, turning the hand a quarter turn.
 # Demonstrations: placing2_demos.npz, made by make_demos.py (see docs/tasks.md).
 treespec: 1
 name: placing2
@@ -13,7 +13,7 @@ root: {regularization: 0.02}
 parameters:
   # the goal pose: the hand point's position and the hand's orientation (w, x, y, z);
   # every goal below is given in it, so one runtime goal moves them all
-  goal: [0.6500, 0.1000, 0.4200, 0.5000, -0.5000, 0.5000, 0.5000]
+  goal: [0.7000, 0.1000, 0.3000, 0.0000, 0.7071, 0.7071, 0.0000]
 nodes:
   hand: {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
   left_tip: {parent: root, map: {type: frame_point, frame: panda_leftfinger, offset: [0, 0, 0.05]}}
@@ -29,14 +29,15 @@ leaves:
   # keep every link off the scene: spheres fitted by `treespec spheres`, cutoffs from
   # `treespec clearance` (the demonstrations' clearance x 0.8 where it is below 0.1 m)
   keep_out: {type: collision, bodies: all, obstacles: all,
-             cutoffs: {table: 0.0609, board: 0.0398}}
-  learned_hand: {node: hand, type: learned, goal: {pose: $goal}, layers: 6, features: 100}
-  learned_left: {node: left_tip, type: learned, goal: {pose: $goal, offset: [0.0004, 0.0411, 0.0086]},
-                 layers: 6, features: 100}
-  learned_right: {node: right_tip, type: learned, goal: {pose: $goal, offset: [0.0004, -0.0389, 0.0086]},
-                  layers: 6, features: 100}
+             cutoffs: {table: 0.0749, wall: 0.0354, board: 0.0523}}
+  learned_hand: {node: hand, type: learned, goal: {pose: $goal}, layers: 10, features: 200}
+  learned_left: {node: left_tip, type: learned, goal: {pose: $goal, offset: [0.0001, 0.0382, 0.0086]},
+                 layers: 10, features: 200}
+  learned_right: {node: right_tip, type: learned, goal: {pose: $goal, offset: [0.0001, -0.0418, 0.0087]},
+                  layers: 10, features: 200}
 train: {demos: placing2_demos.npz, trim: 0.2, epochs: 150, lr: 2.0e-3, batch_size: 256,
         patience: 20, single_link: learned_hand}
 scene:
   table: {type: box, size: [1.4, 1.6, 0.05], position: [0.4, 0.0, -0.025]}
-  board: {type: box, size: [0.25, 0.6, 0.02], position: [0.8, 0.1, 0.3]}
+  wall: {type: box, size: [0.02, 0.8, 0.4], position: [0.5, 0.0, 0.2]}
+  board: {type: box, size: [0.3, 0.6, 0.02], position: [0.75, 0.1, 0.2]}

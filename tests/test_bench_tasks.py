@@ -17,7 +17,7 @@ def test_reduced_benchmark_runs_and_its_table_is_well_formed(tmp_path):
     rows = bench_tasks.run(["placing2"], seeds=1, epochs=2)
     assert [r["mode"] for r in rows] == list(bench_tasks.MODES)
     for r in rows:
-        assert r["epochs"] == 2 and r["task"] == "placing2"
+        assert r["epochs"] == (0 if r["mode"] == "default" else 2) and r["task"] == "placing2"
         assert 0.0 <= r["success"] <= 1.0 and r["position_error"] >= 0.0
         assert np.isfinite(r["position_error"]) and np.isfinite(r["orientation_error"])
     path = bench_tasks.write_results(rows, 1.0, 2, 1, tmp_path)
@@ -32,7 +32,7 @@ def test_reduced_benchmark_runs_and_its_table_is_well_formed(tmp_path):
             lo, hi = rest.rstrip("]").split(", ")
             assert float(lo) <= float(med) <= float(hi)
     assert (tmp_path / "results_tasks.png").read_bytes()[:4] == b"\x89PNG"
-    assert len(json.loads((tmp_path / "results_tasks.json").read_text())) == 4
+    assert len(json.loads((tmp_path / "results_tasks.json").read_text())) == len(bench_tasks.MODES)
 
 
 def test_novel_starts_are_new_feasible_and_distinct():
@@ -49,3 +49,5 @@ def test_novel_starts_are_new_feasible_and_distinct():
     for q in starts:
         assert not checker.collides(q)
         assert np.min(np.linalg.norm(firsts - q, axis=1)) > 1e-3
+    assert np.min(np.linalg.norm(starts[:, None] - starts[None], axis=-1)
+                  + np.eye(len(starts))) > 1e-3

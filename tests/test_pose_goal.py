@@ -34,8 +34,9 @@ Q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
 
 
 def random_pose(rng) -> np.ndarray:
-    quat = rng.normal(size=4) * rng.uniform(0.5, 2.0)  # any length: normalised where used
-    return np.concatenate([rng.uniform([0.3, -0.3, 0.2], [0.6, 0.3, 0.6]), quat])
+    quat = rng.normal(size=4)
+    return np.concatenate([rng.uniform([0.3, -0.3, 0.2], [0.6, 0.3, 0.6]),
+                           quat / np.linalg.norm(quat)])
 
 
 def test_moving_the_pose_moves_every_goal(rng):
@@ -90,3 +91,31 @@ def test_a_bad_goal_pose_is_located(case, runner, tmp_path):
     (old, new), needle, message = BAD[case]
     result, text, spec = validate_edited(runner, tmp_path, SPEC, old, new)
     assert_located(result, text, needle, spec, message)
+
+
+RUNTIME_BAD = {"non_unit": [0.5, 0.2, 0.3, 0.0, 1.1, 0.0, 0.0],
+               "zero": [0.5, 0.2, 0.3, 0.0, 0.0, 0.0, 0.0],
+               "nan": [0.5, 0.2, 0.3, 0.0, float("nan"), 0.0, 0.0],
+               "length": [0.5, 0.2, 0.3, 0.0, 1.0, 0.0]}
+
+
+@pytest.mark.parametrize("case", sorted(RUNTIME_BAD))
+def test_a_bad_runtime_goal_pose_is_refused(case, runner, tmp_path):
+    """At call time (the policy) and on the command line (exit 2, naming --param)."""
+    from treespec.cli import cli
+    from treespec.errors import TreespecError
+
+    policy = tree_from_text(SPEC).compile(native=False)
+    bad = RUNTIME_BAD[case]
+    with pytest.raises(TreespecError, match="goal"):
+        policy(Q, goal=bad)
+    assert np.isfinite(policy(Q, goal=[0.5, 0.2, 0.3, 0.0, 0.0, 1.0, 0.0])).all()
+    spec = tmp_path / "pose.yaml"
+    spec.write_text(SPEC)
+    value = ",".join(str(x) for x in bad)
+    result = runner.invoke(cli, ["rollout", str(spec), "--q0", ",".join(map(str, Q)),
+                                 "--duration", "0.02", "--param", f"goal={value}",
+                                 "-o", str(tmp_path / "out")])
+    assert result.exit_code == 2, result.output
+    assert "--param" in result.stderr and "Traceback" not in result.stderr
+    assert not (tmp_path / "out" / "rollout.npz").exists()

@@ -8,6 +8,7 @@ import pytest
 from conftest import ROOT
 
 from treespec import load
+from treespec.demonstrator import DemonstratorConfig
 from treespec.learn.demos import load_demos
 from treespec.metrics import frame_poses
 from treespec.scene import CollisionChecker
@@ -15,6 +16,8 @@ from treespec.scene import CollisionChecker
 TASKS = {"inspection": 14, "placing1": 9, "placing2": 12}
 JOINT_SPREAD = 0.3  # rad: median pairwise distance of the final configurations, at least
 TASK_AGREEMENT = 0.01  # m: every demonstration ends this close to the goal
+KEEP = DemonstratorConfig()
+DEFAULT_SUCCESS = 0.2  # the hand-designed default succeeds from at most 2 of 10 novel starts
 
 
 @pytest.fixture(scope="module", params=sorted(TASKS))
@@ -31,7 +34,10 @@ def test_demonstrations_are_feasible(task):
     checker = CollisionChecker.from_tree(tree)
     assert len(checker.scene_names) >= 2
     for d in demos:
-        assert np.all(d.q >= tree.robot.lower + 0.05) and np.all(d.q <= tree.robot.upper - 0.05)
+        # the limits leaf's margin and the demonstrator's clearance beyond it
+        keep = KEEP.limit_margin + KEEP.limit_clearance
+        assert np.all(d.q >= tree.robot.lower + keep) and np.all(d.q <= tree.robot.upper - keep)
+        assert tree.leaves["limits"].spec.margin == KEEP.limit_margin
         assert checker.first_collision(d.q) is None, d.name
         assert np.abs(d.qd).max() < 3.0  # rad/s
 
@@ -63,3 +69,26 @@ def test_fingertip_goals_are_where_the_demonstrations_end(task):
         leaf = tree.leaves[leaf_name]
         ends = np.array([policy.task(leaf.node, d.q[-1])[0] for d in demos])
         assert np.linalg.norm(ends.mean(axis=0) - leaf.goal.numeric(P)) < 1e-3
+
+
+def test_the_hand_designed_default_fails_from_novel_starts(task):
+    """Without its learned leaves (attractor, axis attractors, joint limits and the
+    collision leaf of the scene) the task's default succeeds from at most 2 of the
+    benchmark's 10 novel starts: the tasks test learning. The demonstrator completes the
+    task from every one of them (bench_tasks.novel_starts)."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import bench_tasks
+
+    from treespec.metrics import success_from
+    from treespec.tree import hand_designed
+
+    name, tree, _ = task
+    starts = bench_tasks.novel_starts(name, tree)
+    default = hand_designed(tree)
+    assert "keep_out" in default.leaves and not any(x.learnable for x in default.leaves.values())
+    outcomes = success_from(default.compile(), tree, starts, bench_tasks.DURATION, 0.02,
+                            bench_tasks.TOLERANCE, CollisionChecker.from_tree(tree),
+                            tasks=tree.compile(native=False))  # every goal of the task
+    assert np.mean([o.success for o in outcomes]) <= DEFAULT_SUCCESS

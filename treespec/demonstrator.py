@@ -49,7 +49,11 @@ class DemonstratorConfig:
     null_gain: float = 2.0  # k_n, 1/s
     damping: float = 1e-3
     settle: float = 2.0  # s of IK to reach the start pose before recording
-    limit_margin: float = 0.05  # rad
+    limit_margin: float = 0.05  # rad: the joint_limits leaf's margin
+    limit_clearance: float = 0.05  # rad: states keep this much beyond the margin
+    limit_band: float = 0.15  # rad: within it of the margin, the null space pushes away
+    limit_gain: float = 2.0  # 1/s, that push at the margin
+    end_tolerance: float = 0.01  # m: the tracked point ends this close to the goal
 
 
 @dataclass
@@ -112,8 +116,19 @@ class Demonstrator:
         v = np.concatenate([xd_des, w_des]) + c.gain * err
         JJt = J @ J.T + c.damping * np.eye(6)
         Jpinv = J.T @ np.linalg.inv(JJt)
-        qd = Jpinv @ v + (np.eye(len(q)) - Jpinv @ J) @ (c.null_gain * (q_pref - q))
+        null = c.null_gain * (q_pref - q) + self._limit_push(q)
+        qd = Jpinv @ v + (np.eye(len(q)) - Jpinv @ J) @ null
         return qd, np.linalg.norm(x_des - x)
+
+    def _limit_push(self, q):
+        """A null-space velocity away from the joint limits: zero farther than the band
+        from the margin, rising linearly to ``limit_gain`` rad/s at the margin."""
+        c = self.config
+        lo, hi = self.robot.lower + c.limit_margin, self.robot.upper - c.limit_margin
+        with np.errstate(invalid="ignore"):  # unbounded joints: inf - inf
+            up = np.clip((c.limit_band - (q - lo)) / c.limit_band, 0.0, None)
+            down = np.clip((c.limit_band - (hi - q)) / c.limit_band, 0.0, None)
+        return c.limit_gain * np.nan_to_num(up - down)
 
     def settle(self, position, rpy, q_pref, q_seed, seconds: float | None = None) -> np.ndarray:
         """A configuration with the tracked point at ``position`` and the frame at ``rpy``,
@@ -157,9 +172,10 @@ class Demonstrator:
         return Demonstration(np.array(ts), np.array(qs), np.array(poses), intent, worst)
 
     def check(self, demo: Demonstration) -> list[str]:
-        """Reasons to reject a demonstration: limits, collisions, poor tracking."""
-        lo = self.robot.lower + self.config.limit_margin
-        hi = self.robot.upper - self.config.limit_margin
+        """Reasons to reject a demonstration: limits (closer than the clearance beyond the
+        margin), collisions, poor tracking, an end away from the goal."""
+        keep = self.config.limit_margin + self.config.limit_clearance
+        lo, hi = self.robot.lower + keep, self.robot.upper - keep
         problems = []
         if np.any(demo.q < lo) or np.any(demo.q > hi):
             problems.append("leaves the joint limits")
@@ -167,4 +183,7 @@ class Demonstrator:
             problems.append("collides with the scene")
         if demo.tracking_error > 0.02:
             problems.append(f"tracks the intent only to {demo.tracking_error:.3f} m")
+        end = float(np.linalg.norm(demo.pose[-1, :3] - demo.intent.goal))
+        if end > self.config.end_tolerance:
+            problems.append(f"ends {end:.3f} m from the goal")
         return problems

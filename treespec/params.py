@@ -29,6 +29,7 @@ class Params:
 
     def __init__(self, values: dict[str, float | list[float]]):
         self.items: dict[str, Param] = {}
+        self.poses: set[str] = set()  # the parameters some goal uses as a pose (resolve_goal)
         offset = 0
         for name, value in values.items():
             arr = np.atleast_1d(np.asarray(value, dtype=float))
@@ -52,6 +53,8 @@ class Params:
             arr = arr.ravel()
             if arr.size != p.size:
                 raise ValueError(f"parameter '{name}' has size {p.size}, got {arr.size}")
+            if name in self.poses:
+                check_pose(name, arr)
             vec[p.offset:p.offset + p.size] = arr
         return vec
 
@@ -105,6 +108,16 @@ def resolve_value(raw, params: Params, smap: SourceMap, path: PathKey,
 
 POSE_SIZE = 7  # x, y, z, qw, qx, qy, qz
 UNIT_TOLERANCE = 1e-3  # hand-written quaternions (0.7071, ...); normalised where used
+
+
+def check_pose(name: str, pose: np.ndarray) -> None:
+    """A runtime goal pose: finite, its quaternion of unit length (ValueError)."""
+    if not np.all(np.isfinite(pose)):
+        raise ValueError(f"parameter '{name}' is a goal pose; {pose.tolist()} is not finite")
+    norm = float(np.linalg.norm(pose[3:7]))
+    if abs(norm - 1.0) > UNIT_TOLERANCE:
+        raise ValueError(f"parameter '{name}' is a goal pose whose quaternion "
+                         f"{pose[3:7].tolist()} is not of unit length (|q| = {norm:.6g})")
 
 
 def pose_rotation(quat: Any) -> Any:
@@ -188,6 +201,7 @@ def resolve_goal(raw, params: Params, smap: SourceMap, path: PathKey, size: int)
                                  f"leaf's node has dimension {size}"))
     if issues:
         raise SpecError(issues)
+    params.poses.add(name)
     translate = raw.axis is None
     vector = np.asarray(raw.axis if not translate else raw.offset or [0.0, 0.0, 0.0], float)
     return PoseGoal(p, vector, translate)

@@ -22,7 +22,7 @@ from .maps.expression import RESERVED
 from .maps.sphere_points import SpherePoints
 from .params import Params
 from .robot import Robot, build_robot
-from .spec import LoadedSpec, load_spec
+from .spec import LoadedSpec, load_spec, without_learned
 
 
 @dataclass
@@ -167,6 +167,12 @@ def _order(spec_nodes: dict, smap) -> list[str]:
         for i, n in enumerate(reversed(chain[:-1])):
             depth[n] = depth[chain[-1]] + i + 1
     return sorted(spec_nodes, key=lambda n: depth[n])
+
+
+def hand_designed(tree: Tree) -> Tree:
+    """The same tree without its learned leaves (and their training settings): the
+    untrained, hand-designed default that learning is compared with."""
+    return build_tree(without_learned(tree.source))
 
 
 def build_tree(loaded: LoadedSpec, urdf: Path | None = None) -> Tree:

@@ -16,7 +16,7 @@ from .source import SourceMap, dotted, load_yaml, merge_includes, read_text
 
 __all__ = [
     "LoadedSpec", "SourceMap", "Spec", "dotted", "load_spec", "load_spec_text", "parse_spec",
-    "schema_json",
+    "schema_json", "without_learned",
 ]
 
 
@@ -84,6 +84,21 @@ def parse_spec(data: Any, smap: SourceMap, base_dir: Path, text: str = "") -> Lo
     text = text or json.dumps(data, indent=1)  # JSON is YAML too
     digest = hashlib.sha256(text.encode()).hexdigest()
     return LoadedSpec(spec, smap, base_dir, digest, text)
+
+
+def without_learned(loaded: LoadedSpec) -> LoadedSpec:
+    """The spec without its learned leaves and its training settings (the hand-designed
+    default); its text is the edited spec as JSON."""
+    data, smap = load_yaml(loaded.text, loaded.source.file)
+    merge_includes(data, smap, loaded.base_dir)
+    leaves = data.get("leaves") or {}
+    data["leaves"] = {n: v for n, v in leaves.items()
+                      if not (isinstance(v, dict) and v.get("type") == "learned")}
+    if not data["leaves"]:
+        raise SpecError(smap.issue(("leaves",), "every leaf is learned; there is no "
+                                   "hand-designed default"))
+    data.pop("train", None)
+    return parse_spec(data, smap, loaded.base_dir, json.dumps(data, indent=1))
 
 
 def load_spec(path: str | Path) -> LoadedSpec:
