@@ -38,6 +38,7 @@ TOLERANCE = 0.03  # m for points; the axes' goals are unit vectors (about rad)
 DURATION = 12.0  # s of rollout from a novel start
 DT = 0.02  # s, its step
 NOVEL = 10
+SELECT = 5  # held-out starts of the selection on rollouts
 
 
 def novel_starts(name: str, tree, n: int = NOVEL, seed: int = 100) -> np.ndarray:
@@ -99,15 +100,19 @@ def evaluate_run(tree, demos, policy, starts, checker) -> dict:
             "collision_free": float(np.mean([o.collision_free for o in outcomes]))}
 
 
-def run(tasks, seeds, epochs, modes=MODES, progress=False) -> list[dict]:
+def run(tasks, seeds, epochs, modes=MODES, progress=False, select=True) -> list[dict]:
     """Train and evaluate; one row per (task, mode, seed). The default mode trains
-    nothing, so it has one row per task (seed 0)."""
+    nothing, so it has one row per task (seed 0). ``select``: choose each run's weights
+    among the best-validation ones and a snapshot every 10 epochs on rollouts from
+    SELECT held-out starts (treespec.select; not the evaluation's starts)."""
     from treespec import load
     from treespec.learn.data import build_training_data
     from treespec.learn.demos import load_spec_demos
     from treespec.learn.train import TrainConfig, train
     from treespec.scene import CollisionChecker
+    from treespec.select import select_by_rollout
     from treespec.tree import hand_designed
+    from treespec.weights import load_weights, save_weights
 
     rows = []
     for name in tasks:
@@ -115,6 +120,7 @@ def run(tasks, seeds, epochs, modes=MODES, progress=False) -> list[dict]:
         demos = load_spec_demos(tree, ROOT / "tasks" / f"{name}_demos.npz")
         data = build_training_data(tree, demos)
         starts = novel_starts(name, tree)
+        held_out = novel_starts(name, tree, SELECT, seed=200) if select else None
         checker = CollisionChecker.from_tree(tree)
         if "default" in modes:
             row = {"task": name, "mode": "default", "seed": 0, "train_seconds": 0.0,
@@ -128,14 +134,24 @@ def run(tasks, seeds, epochs, modes=MODES, progress=False) -> list[dict]:
             for mode in (m for m in modes if m != "default"):
                 with tempfile.TemporaryDirectory() as tmp:
                     config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs,
-                                                   seed=seed, progress=progress)
+                                                   seed=seed, progress=progress,
+                                                   snapshot_every=10 if select else 0)
                     t0 = time.perf_counter()
                     result = train(tree, None, tmp, config, data=data)
                     row = {"task": name, "mode": mode, "seed": seed,
                            "train_seconds": time.perf_counter() - t0,
-                           "epochs": len(result.history)}
-                    row.update(evaluate_run(tree, demos, trained_policy(
-                        tree, result.weights, mode), starts, checker))
+                           "epochs": len(result.history), "best_epoch": result.best_epoch}
+                    weights = result.weights
+                    if select:
+                        t0 = time.perf_counter()
+                        chosen, _ = select_by_rollout(
+                            tree, [load_weights(weights), *result.snapshots], held_out,
+                            DURATION, DT, TOLERANCE, checker, result.history)
+                        weights = save_weights(Path(tmp) / "selected.safetensors", chosen)
+                        row.update(selected_epoch=chosen.epoch,
+                                   select_seconds=time.perf_counter() - t0)
+                    row.update(evaluate_run(tree, demos, trained_policy(tree, weights, mode),
+                                            starts, checker))
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     return rows
@@ -204,20 +220,32 @@ def box_plots(rows: list[dict], path: Path) -> Path:
     return path
 
 
-def write_results(rows, seconds, epochs, seeds, out: Path = ROOT / "docs") -> Path:
+def write_results(rows, seconds, epochs, seeds, out: Path = ROOT / "docs", select: bool = True,
+                  load: str = "") -> Path:
     summary = summarise(rows)
     png = box_plots(rows, out / "results_tasks.png")
+    from treespec import load
+
+    sizes = sorted({(leaf.spec.layers, leaf.spec.features)
+                    for task in sorted({r["task"] for r in rows})
+                    for leaf in load(ROOT / "tasks" / f"{task}.yaml").leaves.values()
+                    if leaf.learnable})
+    size = ", ".join(f"{a} layers x {b} features" for a, b in sizes)
+    chosen = ("chosen on rollouts from 5 held-out starts among the best-validation weights "
+              "and a snapshot every 10 epochs (docs/learning.md#selection)") if select else \
+        "the best-validation weights"
     text = f"""Produced by `python benchmarks/bench_tasks.py --seeds {seeds} --epochs {epochs}` on
-{platform.machine()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d')};
-{seconds / 60:.1f} min in all.
+{platform.machine()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d %H:%M')}, load average
+{load}; {seconds / 60:.1f} min in all. Weights: {chosen}.
 Median [25th, 75th percentile] over {seeds} seeds (seed s draws the learned leaves'
 initial weights and the training split and batches). Position and orientation error: the hand
 frame against every demonstration, rolled out from its first configuration at its time
 stamps. Success: of {NOVEL} novel starts per task, the fraction that end (after {DURATION:.0f} s)
 with every goal within {TOLERANCE} (hand point, finger points, hand axes), without collision
-and inside the joint limits. The paper used a 7-DOF Sawyer; these tasks use a Panda. Each
-learned leaf is 6 layers x 100 features here (the paper: 10 x 200), to keep the benchmark
-within an hour on two cores.
+and inside the joint limits; goals reached by 2x: every goal within it at some time up to
+{2 * DURATION:.0f} s; training: seconds per run (one thread of torch). `default`: the spec
+without its learned leaves. The paper used a 7-DOF Sawyer; these tasks use a Panda. Each
+learned leaf: {size} (the paper's size).
 
 {table(summary)}
 ![box plots]({png.name})
@@ -235,16 +263,25 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=60)
     parser.add_argument("--tasks", default="inspection,placing1,placing2")
     parser.add_argument("--modes", default=",".join(MODES))
+    parser.add_argument("--no-select", action="store_true", help="keep the best-validation "
+                        "weights (no selection on rollouts)")
     parser.add_argument("--keep", action="store_true", help="keep the other tasks' rows of "
                         "docs/results_tasks.json (rerun some tasks only)")
     args = parser.parse_args()
+    import torch
+
+    torch.set_num_threads(1)  # two threads on a busy 2-core machine ran ~10x slower
     t0 = time.perf_counter()
+    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     tasks = args.tasks.split(",")
-    rows = run(tasks, args.seeds, args.epochs, args.modes.split(","))
+    rows = run(tasks, args.seeds, args.epochs, args.modes.split(","),
+               select=not args.no_select)
     if args.keep:
         old = json.loads((ROOT / "docs" / "results_tasks.json").read_text())
         rows = [r for r in old if r["task"] not in tasks] + rows
-    write_results(rows, time.perf_counter() - t0, args.epochs, args.seeds)
+    load += " -> " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+    write_results(rows, time.perf_counter() - t0, args.epochs, args.seeds,
+                  select=not args.no_select, load=load)
     print(f"wrote docs/results.md in {(time.perf_counter() - t0) / 60:.1f} min")
 
 

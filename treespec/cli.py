@@ -181,10 +181,17 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_che
               help="torch.compile the loss (default: the spec's train.compile)")
 @click.option("--device", default="cpu", show_default=True, help="cpu, or cuda[:N] when available")
 @click.option("--resume", is_flag=True, help="continue the run whose checkpoint is in OUT")
+@click.option("--select-starts", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              default=None, help="held-out starts (.npy or CSV, N x dof): choose among the "
+              "best-validation weights and a snapshot every 10 epochs by rolling them out")
+@click.option("--select-duration", type=POSITIVE, default=12.0, show_default=True,
+              help="s, the selection rollouts' horizon")
+@click.option("--select-tolerance", type=POSITIVE, default=0.03, show_default=True,
+              help="a goal reached: within this distance (m, or about rad for axes)")
 @reports_errors
 def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, batch_size, lr,
           lr_schedule, weight_decay, metric_penalty, seed, single_link, compile_, device,
-          resume) -> None:
+          resume, select_starts, select_duration, select_tolerance) -> None:
     """Train SPEC's learned leaves on demonstrations; write OUT/weights.safetensors."""
     from .tree import load
 
@@ -197,6 +204,12 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
                                    weight_decay=weight_decay, metric_penalty=metric_penalty,
                                    seed=seed,
                                    single_link=single_link, compile=compile_, device=device)
+    starts = None
+    if select_starts is not None:
+        from .evaluate import parse_starts
+
+        starts = parse_starts([str(select_starts)], tree.robot.dof)
+        config.snapshot_every = config.checkpoint_every
     path = _demos_path(tree, demos)
     from .learn.data import build_training_data
 
@@ -213,6 +226,37 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
                f"{result.seconds:.1f} s; loss {result.first_loss:.4g} -> best validation "
                f"{result.best_validation:.4g} (epoch {result.best_epoch})")
     click.echo(f"wrote {result.weights}, {out / 'loss.csv'}")
+    if starts is not None:
+        _select(tree, result, starts, select_duration, select_tolerance, out)
+
+
+def _select(tree, result, starts, duration: float, tolerance: float, out: Path) -> None:
+    """Replace the best-validation weights by the candidate that does best on rollouts
+    from ``starts`` (treespec.select); write OUT/selection.csv."""
+    import csv
+
+    from .scene import CollisionChecker
+    from .select import select_by_rollout
+    from .weights import load_weights, save_weights
+
+    best = load_weights(result.weights)
+    checker = CollisionChecker.from_tree(tree) if tree.scene else None
+    chosen, scored = select_by_rollout(tree, [best, *result.snapshots], starts, duration,
+                                       0.02, tolerance, checker, result.history)
+    with open(out / "selection.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["epoch", "validation", "success", "reached", "time_to_goal", "chosen"])
+        for c in scored:
+            w.writerow([c.epoch, f"{c.validation:.6g}", c.success, c.reached,
+                        c.time_to_goal, int(c.epoch == chosen.epoch)])
+    first, pick = scored[0], next(c for c in scored if c.epoch == chosen.epoch)
+    if chosen is not best:
+        save_weights(result.weights, chosen)
+    click.echo(f"selected epoch {pick.epoch} on rollouts from {len(starts)} starts: success "
+               f"{pick.success:.2f}, reached {pick.reached:.2f}, median time to the goals "
+               f"{pick.time_to_goal:.2f} s (best validation, epoch {first.epoch}: success "
+               f"{first.success:.2f}, reached {first.reached:.2f}); wrote "
+               f"{out / 'selection.csv'}")
 
 
 def _report_barriers(tree, demos) -> None:

@@ -53,6 +53,7 @@ class TrainConfig:
     hidden: list[int] = field(default_factory=lambda: [256, 256])
     progress: bool = True
     checkpoint_every: int = 10
+    snapshot_every: int = 0  # keep the weights every N epochs (TrainResult.snapshots); 0: none
 
     @classmethod
     def from_spec(cls, spec, **overrides) -> TrainConfig:
@@ -91,6 +92,9 @@ class TrainResult:
     states: int
     initial_loss: float  # validation loss of the initial weights
     lrs: list[float] = field(default_factory=list)  # the learning rate of each epoch
+    # the weights at every ``snapshot_every``-th epoch of this run (in memory; a resumed
+    # run has those since it resumed), candidates for a selection on rollouts
+    snapshots: list[Weights] = field(default_factory=list)
 
     @property
     def first_loss(self) -> float:
@@ -181,6 +185,7 @@ class _State:
     lrs: list = field(default_factory=list)
     schedule: dict | None = None  # the learning-rate schedule's state_dict, when resumed
     group_lrs: list | None = None  # the optimizer's current rates, when resumed
+    snapshots: list = field(default_factory=list)  # not in a checkpoint
 
 
 def _weights_file(tree, config, modules, mlp, state: _State) -> Weights:
@@ -208,7 +213,8 @@ def _progress(enabled: bool, total: int):
                     TimeElapsedColumn(), disable=not enabled, transient=False)
 
 
-OUTPUTS = ("weights.safetensors", "checkpoint.safetensors", "loss.csv", "loss.png", "run.json")
+OUTPUTS = ("weights.safetensors", "checkpoint.safetensors", "loss.csv", "loss.png", "run.json",
+           "selection.csv")
 RESUME = "~resume."  # checkpoint tensors that are not weights ('~' is never in a leaf name)
 
 
@@ -369,7 +375,8 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     (out / "checkpoint.safetensors").unlink(missing_ok=True)
     _write_run(out, state, config, "complete")
     return TrainResult(config.mode, weights_path, state.history, state.best_epoch,
-                       time.perf_counter() - t_start, len(data), initial, state.lrs)
+                       time.perf_counter() - t_start, len(data), initial, state.lrs,
+                       state.snapshots)
 
 
 def _load_mlp(mlp, arrays: dict[str, np.ndarray]) -> None:
@@ -415,6 +422,10 @@ def _epochs(config, data, val_data, train_idx, rng, opt, schedule, objective, st
             if val < state.best:
                 state.best, state.best_epoch = val, epoch
                 best_state = _weights_file(tree, config, modules, mlp, state)
+            if config.snapshot_every and epoch % config.snapshot_every == 0:
+                snap = _weights_file(tree, config, modules, mlp, state)
+                snap.epoch = epoch
+                state.snapshots.append(snap)
             if epoch % config.checkpoint_every == 0:
                 _checkpoint(out, best_state, state, rng, opt, schedule, modules, mlp)
     return best_state

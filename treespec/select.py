@@ -1,0 +1,70 @@
+"""Choosing among a training run's weights by rolling them out.
+
+The validation loss is a state-wise fit to the demonstrations: it cannot see how a
+policy approaches the goal from starts off the data (a policy whose learned metrics
+overrule the attractor there can fit the data and crawl, or stall, elsewhere). Here
+each candidate (the best-validation weights and the run's snapshots,
+``TrainConfig.snapshot_every``) is compiled and rolled out from held-out starts;
+the chosen one has, in this order, the most successes (every goal within the
+tolerance at the horizon, no collision, inside the limits), the most starts that
+reach the goals, the shortest median time to the goals, and the lowest validation
+loss.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import first_within, judge
+from .rollout import rollout
+
+
+@dataclass
+class Candidate:
+    """One candidate's rollouts from the selection starts."""
+
+    epoch: int
+    validation: float  # its validation loss (inf where the history lacks the epoch)
+    success: float  # fraction of the starts
+    reached: float  # fraction whose goals are within the tolerance at the horizon
+    time_to_goal: float  # s, median over the starts (inf: half of them never get there)
+
+    def key(self) -> tuple:
+        return (-self.success, -self.reached, self.time_to_goal, self.validation)
+
+
+def _policy(tree, weights):
+    """The compiled policy of ``weights`` (a Weights object), through a temporary file."""
+    from .learn.joint_space import load_joint_space
+    from .weights import save_weights
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = save_weights(Path(tmp) / "candidate.safetensors", weights)
+        if weights.mode == "joint_space":
+            return load_joint_space(path)
+        return tree.compile(weights=path)
+
+
+def select_by_rollout(tree, candidates: list, starts: np.ndarray, duration: float, dt: float,
+                      tolerance: float, checker=None, history=None):
+    """The best of ``candidates`` (Weights with ``epoch`` set) from ``starts`` (N, dof):
+    (chosen Weights, every Candidate in the order given). ``history``: the run's
+    (epoch, train, validation) rows, for the validation loss of each."""
+    validation = {int(e): float(v) for e, _, v in history or []}
+    tasks = tree.compile(native=False)  # the goals' task maps (a joint-space policy has none)
+    steps = int(round(duration / dt))
+    scored = []
+    for w in candidates:
+        traj = rollout(_policy(tree, w), np.atleast_2d(starts), duration, dt, "rk4")
+        outcomes = judge(tasks, tree, traj[:steps + 1], tolerance, checker)
+        times = first_within(tasks, tree, traj, dt, tolerance)
+        scored.append(Candidate(int(w.epoch), validation.get(int(w.epoch), float("inf")),
+                                float(np.mean([o.success for o in outcomes])),
+                                float(np.mean([o.reached for o in outcomes])),
+                                float(np.median(times))))
+    best = min(range(len(scored)), key=lambda i: scored[i].key())
+    return candidates[best], scored
