@@ -49,6 +49,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--penalties", default="0,1e-3,1e-2")
     ap.add_argument("--epochs", type=int, default=60)
+    ap.add_argument("--independent", action="store_true", help="also train the independent "
+                    "mode (eq. 14, no penalty) for its learned leaves' share")
     args = ap.parse_args()
     torch.set_num_threads(1)
     print(f"# {time.strftime('%Y-%m-%d %H:%M')}, load "
@@ -60,16 +62,18 @@ def main() -> None:
         data = build_training_data(tree, demos)
         starts = novel_starts(name, tree)
         checker = CollisionChecker.from_tree(tree)
+        runs = [("end_to_end", rho) for rho in penalties]
+        runs += [("independent", None)] if args.independent else []
         for seed in range(args.seeds):
-            for rho in penalties:
+            for mode, rho in runs:
                 reseed(tree, seed)
                 with tempfile.TemporaryDirectory() as tmp:
-                    config = TrainConfig.from_spec(tree.source.spec, mode="end_to_end",
+                    config = TrainConfig.from_spec(tree.source.spec, mode=mode,
                                                    epochs=args.epochs, seed=seed,
                                                    metric_penalty=rho, progress=False)
                     t0 = time.perf_counter()
                     result = train(tree, None, tmp, config, data=data)
-                    row = {"task": name, "seed": seed, "penalty": rho,
+                    row = {"task": name, "seed": seed, "mode": mode, "penalty": rho,
                            "train_s": round(time.perf_counter() - t0, 1),
                            "share": round(metric_share(tree, result.weights, data), 2)}
                     row.update({k: round(v, 4) for k, v in evaluate_run(

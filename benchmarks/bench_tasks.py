@@ -108,11 +108,8 @@ def run(tasks, seeds, epochs, modes=MODES, progress=False, select=True) -> list[
     from treespec import load
     from treespec.learn.data import build_training_data
     from treespec.learn.demos import load_spec_demos
-    from treespec.learn.train import TrainConfig, train
     from treespec.scene import CollisionChecker
-    from treespec.select import select_by_rollout
     from treespec.tree import hand_designed
-    from treespec.weights import load_weights, save_weights
 
     rows = []
     for name in tasks:
@@ -133,28 +130,38 @@ def run(tasks, seeds, epochs, modes=MODES, progress=False, select=True) -> list[
             reseed(tree, seed)
             for mode in (m for m in modes if m != "default"):
                 with tempfile.TemporaryDirectory() as tmp:
-                    config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs,
-                                                   seed=seed, progress=progress,
-                                                   snapshot_every=10 if select else 0)
-                    t0 = time.perf_counter()
-                    result = train(tree, None, tmp, config, data=data)
-                    row = {"task": name, "mode": mode, "seed": seed,
-                           "train_seconds": time.perf_counter() - t0,
-                           "epochs": len(result.history), "best_epoch": result.best_epoch}
-                    weights = result.weights
-                    if select:
-                        t0 = time.perf_counter()
-                        chosen, _ = select_by_rollout(
-                            tree, [load_weights(weights), *result.snapshots], held_out,
-                            DURATION, DT, TOLERANCE, checker, result.history)
-                        weights = save_weights(Path(tmp) / "selected.safetensors", chosen)
-                        row.update(selected_epoch=chosen.epoch,
-                                   select_seconds=time.perf_counter() - t0)
+                    weights, row = train_run(tree, data, mode, seed, epochs, held_out, checker,
+                                             Path(tmp), progress)
+                    row = {"task": name, "mode": mode, "seed": seed, **row}
                     row.update(evaluate_run(tree, demos, trained_policy(tree, weights, mode),
                                             starts, checker))
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     return rows
+
+
+def train_run(tree, data, mode: str, seed: int, epochs: int, held_out, checker, tmp: Path,
+              progress: bool = False) -> tuple[Path, dict]:
+    """One training run in ``tmp``, its weights chosen on rollouts from ``held_out``
+    (None: the best-validation weights): (weights file, timing and epochs)."""
+    from treespec.learn.train import TrainConfig, train
+    from treespec.select import select_by_rollout
+    from treespec.weights import load_weights, save_weights
+
+    config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs, seed=seed,
+                                   progress=progress,
+                                   snapshot_every=10 if held_out is not None else 0)
+    t0 = time.perf_counter()
+    result = train(tree, None, tmp, config, data=data)
+    info = {"train_seconds": time.perf_counter() - t0, "epochs": len(result.history),
+            "best_epoch": result.best_epoch}
+    if held_out is None:
+        return result.weights, info
+    t0 = time.perf_counter()
+    chosen, _ = select_by_rollout(tree, [load_weights(result.weights), *result.snapshots],
+                                  held_out, DURATION, DT, TOLERANCE, checker, result.history)
+    info.update(selected_epoch=chosen.epoch, select_seconds=time.perf_counter() - t0)
+    return save_weights(tmp / "selected.safetensors", chosen), info
 
 
 def reseed(tree, seed: int) -> None:
@@ -224,11 +231,11 @@ def write_results(rows, seconds, epochs, seeds, out: Path = ROOT / "docs", selec
                   load: str = "") -> Path:
     summary = summarise(rows)
     png = box_plots(rows, out / "results_tasks.png")
-    from treespec import load
+    import treespec
 
     sizes = sorted({(leaf.spec.layers, leaf.spec.features)
                     for task in sorted({r["task"] for r in rows})
-                    for leaf in load(ROOT / "tasks" / f"{task}.yaml").leaves.values()
+                    for leaf in treespec.load(ROOT / "tasks" / f"{task}.yaml").leaves.values()
                     if leaf.learnable})
     size = ", ".join(f"{a} layers x {b} features" for a, b in sizes)
     chosen = ("chosen on rollouts from 5 held-out starts among the best-validation weights "

@@ -21,6 +21,45 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.yaml"))
 
 
+# tool caches that running the suite may write into the checkout (Python's and pytest's)
+CACHES = ("__pycache__", ".pytest_cache", ".hypothesis", ".ruff_cache", ".mypy_cache")
+
+
+def _checkout_state() -> set[str] | None:
+    """Every changed, untracked or ignored path of the checkout but the virtual
+    environment and the tool caches (None outside a git checkout)."""
+    import subprocess
+
+    try:
+        proc = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all",
+                               "--ignored"], cwd=ROOT, capture_output=True, text=True,
+                              timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    if proc.returncode != 0:
+        return None
+    paths = {line[3:] for line in proc.stdout.splitlines()}
+    return {p for p in paths if not p.startswith((".venv", "treespec.egg-info"))
+            and not any(c in p.split("/") for c in CACHES)}
+
+
+def pytest_sessionstart(session):
+    session.config._checkout_before = _checkout_state()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """The suite writes only into temporary folders: a file it left in the checkout
+    fails the run."""
+    before = getattr(session.config, "_checkout_before", None)
+    after = _checkout_state()
+    if before is None or after is None:
+        return
+    new = sorted(after - before)
+    if new:
+        print(f"\nthe tests wrote into the checkout: {new}")
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
 def tree_from_text(text: str, base_dir: Path = ROOT / "examples", file: str = "spec.yaml"):
     """Build a Tree from inline YAML (dedented)."""
     return build_tree(load_spec_text(textwrap.dedent(text), file, base_dir))

@@ -52,12 +52,14 @@ def test_examples_satisfy_schema():
         jsonschema.validate(yaml.safe_load(path.read_text()), schema)
 
 
-def test_make_demo_command():
-    """`make demo` runs `treespec demo examples/panda_reach.yaml -o out/demo`."""
+def test_make_demo_command(tmp_path):
+    """`make demo` runs `treespec demo examples/panda_reach.yaml -o out/demo` (here in a
+    temporary folder, the spec from the checkout)."""
     makefile = (ROOT / "Makefile").read_text()
     line = next(x for x in makefile.splitlines() if "treespec demo" in x)
     args = line.split("treespec", 1)[1].split()
-    proc = subprocess.run([sys.executable, "-m", "treespec.cli", *args], cwd=ROOT,
+    args = [str(ROOT / a) if a.endswith(".yaml") else a for a in args]
+    proc = subprocess.run([sys.executable, "-m", "treespec.cli", *args], cwd=tmp_path,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
@@ -133,3 +135,12 @@ def test_saved_policy_loads_with_casadi_alone(tmp_path):
                           capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["planar_reach_policy", "3", str(policy.params.size)]
+
+
+def test_every_field_of_the_schema_is_described():
+    """Editors show these descriptions: every property of every model has one."""
+    schema = json.loads(schema_json())
+    models = {"Spec": schema, **schema["$defs"]}
+    missing = [f"{m}.{p}" for m, d in models.items() for p, v in d.get("properties", {}).items()
+               if not v.get("description")]
+    assert len(models) > 30 and not missing, missing

@@ -360,24 +360,47 @@ def test_csv_demos_and_savgol_velocity(tmp_path):
     assert np.abs(demo.qd[inner, 1] + np.sin(t[inner])).max() < 1e-5
 
 
-def test_import_without_torch_says_which_extra():
+def test_import_without_torch_says_which_extra(tmp_path):
+    """Without torch: a policy without learned leaves compiles, `treespec evaluate` runs
+    on it (its demonstrations read with numpy), and asking for training is a one-line
+    error naming the extra."""
     code = textwrap.dedent("""
         import sys
-        sys.modules["torch"] = None
+
+        class NoTorch:  # torch is not installed (scipy looks into sys.modules for it)
+            def find_spec(self, name, path=None, target=None):
+                if name == "torch" or name.startswith("torch."):
+                    raise ImportError("No module named 'torch'")
+
+        sys.meta_path.insert(0, NoTorch())
         import treespec
         tree = treespec.load(sys.argv[1])
         print(tree.compile(native=False).dof)
+        import treespec.learn.demos, treespec.learn.checks, treespec.learn.joint_space
         try:
-            import treespec.learn
+            from treespec.learn import train
         except treespec.TreespecError as exc:
             print("error:", exc)
+        from treespec.cli import cli
+        sys.argv = ["treespec", "evaluate", sys.argv[1], "--demos", sys.argv[2], "-o",
+                    sys.argv[3]]
+        try:
+            cli()
+        except SystemExit as exc:
+            print("exit", exc.code)
     """)
     example = str(ROOT / "examples" / "planar_reach.yaml")
-    proc = subprocess.run([sys.executable, "-c", code, example],
-                          capture_output=True, text=True)
+    t = np.linspace(0.0, 1.0, 20)
+    q = np.stack([0.1 * t, 0.2 * t, -0.1 * t], axis=1)
+    demos = save_demos_npz(tmp_path / "d.npz", ["j1", "j2", "j3"], [(t, q)])
+    tree = load(example)
+    assert tree.robot.dof == 3 and not any(x.learnable for x in tree.leaves.values())
+    proc = subprocess.run([sys.executable, "-c", code, example, str(demos),
+                           str(tmp_path / "out")], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.splitlines() == ["3", "error: learning needs torch: pip install "
-                                        "'treespec[learn]'"]
+    lines = proc.stdout.splitlines()
+    assert lines[:2] == ["3", "error: learning needs torch: pip install 'treespec[learn]'"]
+    assert lines[-1] == "exit 0" and (tmp_path / "out" / "metrics.json").exists(), proc.stdout
 
 
 def test_cli_train_and_compile(spiral, runner, tmp_path):
@@ -516,3 +539,44 @@ def test_metric_penalty_is_zero_where_no_hand_designed_leaf_has_a_metric(spiral)
         plain = end_to_end_loss(modules, data, 0.0, {"flow": 1.0})
         penalised = end_to_end_loss(modules, data, 0.0, {"flow": 1.0}, metric_penalty=0.01)
     assert torch.isfinite(penalised) and float(penalised) == float(plain)
+
+
+def test_hand_designed_drops_the_learned_leaves_only(tmp_path):
+    """The default that learning is compared with: every leaf but the learned ones, the
+    same policy as a spec written without them, saved and reloaded as itself."""
+    from treespec import load_policy
+    from treespec.tree import hand_designed
+
+    tree = tree_from_text(DISAGREE)
+    default = hand_designed(tree)
+    assert list(default.leaves) == ["reach"] and list(tree.leaves) == ["reach", "flow"]
+    bare = tree_from_text(DISAGREE.replace(DISAGREE[DISAGREE.index("  flow:"):], ""))
+    Q = np.random.default_rng(1).uniform(-1, 1, size=(20, 2))
+    assert np.abs(default.compile().batch(Q) - bare.compile().batch(Q)).max() < 1e-12
+    default.compile().save(tmp_path / "saved")
+    again = load_policy(tmp_path / "saved")
+    assert np.abs(again.batch(Q) - bare.compile().batch(Q)).max() < 1e-12
+    only_learned = tree_from_text(DISAGREE.replace(
+        "  reach: {node: root, type: attractor, goal: [0.0, 0.0], metric: 1.0, gain: 1.0}\n", ""))
+    with pytest.raises(TreespecError, match="every leaf is learned"):
+        hand_designed(only_learned)
+
+
+def test_training_defaults_have_one_source():
+    """TrainConfig's defaults are the spec's (TrainSpec), field by field, and a spec
+    without a train section gives the same configuration as TrainConfig()."""
+    from dataclasses import fields
+
+    from treespec.learn.train import SPEC_NAMES
+    from treespec.spec.models import TrainSpec
+
+    spec_defaults = TrainSpec()
+    config = TrainConfig()
+    shared = [f.name for f in fields(TrainConfig)
+              if SPEC_NAMES.get(f.name, f.name) in TrainSpec.model_fields]
+    assert len(shared) >= 15
+    for name in shared:
+        assert getattr(config, name) == getattr(spec_defaults, SPEC_NAMES.get(name, name)), name
+    tree = tree_from_text(DISAGREE.replace(DISAGREE[DISAGREE.index("train:"):], ""))
+    assert TrainConfig.from_spec(tree.source.spec) == config
+    assert TrainConfig().hidden is not TrainConfig().hidden  # no shared mutable default

@@ -114,11 +114,25 @@ def plot_paths(positions: np.ndarray, path: str | Path, demos: list[np.ndarray] 
     plt = _pyplot()
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
+    draw_paths(ax, positions, demos, scene, pvec)
+    ax.set_title(title or "end-effector paths (dashed: demonstrations, dots: starts)",
+                 fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def draw_paths(ax, positions: np.ndarray, demos=None, scene=None, pvec=None,
+               colors=None) -> None:
+    """Onto a 3-D axis: the rollouts (T, N, 3), each in ``colors[i]`` when given, their
+    starts as dots, the demonstrations dashed and the scene's objects."""
     for d in demos or []:
         ax.plot(d[:, 0], d[:, 1], d[:, 2], "--", color="#999999", lw=1)
     for i in range(positions.shape[1]):
         p = positions[:, i]
-        ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.5)
+        ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.5, **({"color": colors[i]} if colors else {}))
         ax.scatter(*p[0], marker="o", s=25, color="black")
     if scene:
         from .view import draw_object
@@ -128,13 +142,6 @@ def plot_paths(positions: np.ndarray, path: str | Path, demos: list[np.ndarray] 
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    ax.set_title(title or "end-effector paths (dashed: demonstrations, dots: starts)",
-                 fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
 
 
 def plot_joints(t: np.ndarray, Q: np.ndarray, names: list[str], path: str | Path,

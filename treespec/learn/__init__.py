@@ -1,19 +1,25 @@
 """Learning the learnable leaves from demonstrations (needs the ``learn`` extra: torch).
 
-Importing :mod:`treespec` works without torch; importing this package without
-it raises a :class:`~treespec.errors.TreespecError` that names the extra.
+Importing :mod:`treespec` and this package works without torch, and so do the
+parts that do not train: reading demonstrations (:mod:`.demos`), the checks
+before training (:mod:`.checks`), the joint-space baseline's numpy policy
+(:mod:`.joint_space`). What needs torch (the modules, the training data, the
+objectives, :func:`train`) raises a :class:`~treespec.errors.TreespecError` that
+names the extra when it is used without it.
 """
 
 from __future__ import annotations
 
 from ..errors import TreespecError
 
-try:
-    import torch  # noqa: F401
-except ImportError:  # pragma: no cover - exercised in a subprocess by the tests
-    raise TreespecError("learning needs torch: pip install 'treespec[learn]'") from None
-
-from .modules import CholeskyMetric, CouplingChain, LearnedLeafModule  # noqa: E402
-from .train import TrainResult, train  # noqa: E402
-
 __all__ = ["CholeskyMetric", "CouplingChain", "LearnedLeafModule", "TrainResult", "train"]
+
+try:
+    from .modules import CholeskyMetric, CouplingChain, LearnedLeafModule
+    from .train import TrainResult, train
+except TreespecError:  # no torch: asking for one of these names raises that error
+
+    def __getattr__(name: str):
+        if name in __all__:
+            from . import _torch  # noqa: F401  (raises the error that names the extra)
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from ..compile import training_function
+from ._torch import torch
 from .demos import Demo
 from .modules import DTYPE
 

@@ -10,10 +10,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import torch
-from torch import nn
 
 from ..leaves.learned import FIXED, layout, split
+from ._torch import nn, torch
 
 DTYPE = torch.float64
 

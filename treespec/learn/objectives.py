@@ -12,9 +12,7 @@ Each returns the mean over the batch.
 
 from __future__ import annotations
 
-import torch
-from torch import nn
-
+from ._torch import nn, torch
 from .data import TrainingData
 
 

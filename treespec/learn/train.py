@@ -7,6 +7,7 @@ progress bar, and the loss curve as CSV (and PNG with matplotlib).
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import os
@@ -14,15 +15,16 @@ import re
 import time
 import uuid
 from dataclasses import dataclass, field
+from dataclasses import fields as fields_of
 from pathlib import Path
 
 import numpy as np
-import torch
 from pydantic import ValidationError
 
 from ..errors import TreespecError
 from ..spec.models import TrainSpec
 from ..weights import Weights, load_weights, save_weights, weights_key
+from ._torch import torch
 from .data import TrainingData, build_training_data
 from .demos import load_spec_demos
 from .joint_space import build_mlp, mlp_weights
@@ -32,25 +34,37 @@ from .objectives import end_to_end_loss, independent_loss, joint_space_loss
 MODES = ("end_to_end", "independent", "single_link", "joint_space")
 
 
+SPEC_NAMES = {"lam": "weights"}  # TrainConfig field -> TrainSpec field, where they differ
+
+
+def _spec(name: str):
+    """The default of the spec's ``train.<name>`` (TrainSpec): the one source of the
+    training defaults, for YAML and the command line alike."""
+    f = TrainSpec.model_fields[name]
+    if f.default_factory is not None:
+        return field(default_factory=f.default_factory)  # type: ignore[arg-type]
+    return f.default
+
+
 @dataclass
 class TrainConfig:
-    mode: str = "end_to_end"
-    epochs: int = 200
-    batch_size: int = 256
-    lr: float = 1e-4
-    lr_schedule: str = "constant"
-    lr_final: float = 0.0
-    clip: float = 0.0
-    weight_decay: float = 1e-8
-    compile: bool = False
-    validation: float = 0.1
-    patience: int = 50
-    seed: int = 0
+    mode: str = _spec("mode")
+    epochs: int = _spec("epochs")
+    batch_size: int = _spec("batch_size")
+    lr: float = _spec("lr")
+    lr_schedule: str = _spec("lr_schedule")
+    lr_final: float = _spec("lr_final")
+    clip: float = _spec("clip")
+    weight_decay: float = _spec("weight_decay")
+    compile: bool = _spec("compile")
+    validation: float = _spec("validation")
+    patience: int = _spec("patience")
+    seed: int = _spec("seed")
     device: str = "cpu"
-    lam: dict[str, float] = field(default_factory=dict)  # by task node
-    metric_penalty: float = 0.01  # the spec's default (TrainSpec)
-    single_link: str | None = None
-    hidden: list[int] = field(default_factory=lambda: [256, 256])
+    lam: dict[str, float] = _spec(SPEC_NAMES["lam"])  # lambda_k by task node
+    metric_penalty: float = _spec("metric_penalty")
+    single_link: str | None = _spec("single_link")
+    hidden: list[int] = _spec("hidden")
     progress: bool = True
     checkpoint_every: int = 10
     snapshot_every: int = 0  # keep the weights every N epochs (TrainResult.snapshots); 0: none
@@ -69,13 +83,9 @@ class TrainConfig:
         device = overrides.get("device") or "cpu"
         if not re.fullmatch(r"cpu|cuda(:\d+)?", str(device)):
             raise TreespecError(f"--device {device!r}: expected cpu, cuda or cuda:N")
-        base = cls(mode=t.mode, epochs=t.epochs, batch_size=t.batch_size, lr=t.lr,
-                   lr_schedule=t.lr_schedule, lr_final=t.lr_final, clip=t.clip,
-                   weight_decay=t.weight_decay, compile=t.compile, validation=t.validation,
-                   patience=t.patience,
-                   seed=t.seed, lam=dict(t.weights), single_link=t.single_link,
-                   metric_penalty=t.metric_penalty,
-                   hidden=list(t.hidden))
+        shared = {f.name: SPEC_NAMES.get(f.name, f.name) for f in fields_of(cls)
+                  if SPEC_NAMES.get(f.name, f.name) in TrainSpec.model_fields}
+        base = cls(**{k: copy.deepcopy(getattr(t, name)) for k, name in shared.items()})
         for k, v in overrides.items():
             if v is not None and k not in fields:
                 setattr(base, k, v)

@@ -57,7 +57,8 @@ class UrdfRobotSpec(Model):
 class PointRobotSpec(Model):
     """An abstract point system: q in R^dof, no URDF (tests, 2-D learning)."""
 
-    dof: Annotated[int, Field(ge=1, le=MAX_DOF)]
+    dof: Annotated[int, Field(ge=1, le=MAX_DOF)] = Field(
+        description="number of coordinates of q (1 to 64)")
     lower: list[LimitValue] | None = Field(None, description="optional lower limits, one per "
                                            "dof; -.inf for unbounded")
     upper: list[LimitValue] | None = Field(None, description="optional upper limits, one per "
@@ -91,48 +92,58 @@ class RootSpec(Model):
 class FramePointMap(Model):
     """A point fixed in a URDF frame, in world coordinates (R^3)."""
 
-    type: Literal["frame_point"]
-    frame: str
-    offset: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+    type: Literal["frame_point"] = Field(
+        description="frame_point: a point fixed in a URDF frame (m, world coordinates)")
+    frame: str = Field(description="a frame of the URDF (link or joint frame)")
+    offset: Annotated[Vector, Field(min_length=3, max_length=3)] = Field([0.0, 0.0, 0.0],
+        description="the point in the frame's coordinates (m)")
 
 
 class FrameAxisMap(Model):
     """A unit axis of a frame, in world coordinates (R^3)."""
 
-    type: Literal["frame_axis"]
-    frame: str
-    axis: Literal["x", "y", "z"] = "z"
+    type: Literal["frame_axis"] = Field(
+        description="frame_axis: a unit axis of a frame in world coordinates")
+    frame: str = Field(description="a frame of the URDF")
+    axis: Literal["x", "y", "z"] = Field("z", description="which of the frame's axes")
 
 
 class FrameRotationMap(Model):
     """The nine entries of a frame's rotation matrix, row-major (R^9)."""
 
-    type: Literal["frame_rotation"]
-    frame: str
+    type: Literal["frame_rotation"] = Field(
+        description="frame_rotation: the frame's rotation matrix, row-major")
+    frame: str = Field(description="a frame of the URDF")
 
 
 class SphereDistanceMap(Model):
     """Distance from the parent's point to a sphere's surface (R^1)."""
 
-    type: Literal["sphere_distance"]
-    center: VectorOrRef
-    radius: ScalarOrRef = 0.0
+    type: Literal["sphere_distance"] = Field(
+        description="sphere_distance: distance to a sphere's surface (m)")
+    center: VectorOrRef = Field(
+        description="the sphere's centre (m, the parent's coordinates) or a parameter")
+    radius: ScalarOrRef = Field(0.0, description="the sphere's radius (m) or a parameter")
 
 
 class PlaneDistanceMap(Model):
     """Signed distance from the parent's point to a plane, positive on the normal's side."""
 
-    type: Literal["plane_distance"]
-    normal: VectorOrRef
-    point: VectorOrRef | None = None
-    offset: ScalarOrRef = 0.0
+    type: Literal["plane_distance"] = Field(
+        description="plane_distance: signed distance to a plane (m)")
+    normal: VectorOrRef = Field(
+        description="the plane's normal (normalised where used) or a parameter")
+    point: VectorOrRef | None = Field(None,
+        description="a point on the plane (m); default the origin")
+    offset: ScalarOrRef = Field(0.0, description="subtracted from the distance (m)")
 
 
 class ObjectDistanceMap(Model):
     """Signed distance (m, negative inside) from the parent's point to a scene object's
     surface, less ``radius`` (a robot body's sphere around the point)."""
 
-    type: Literal["object_distance"]
+    type: Literal["object_distance"] = Field(
+        description="object_distance: signed distance to a scene object (m)")
     object: str = Field(description="a name in the spec's scene")
     radius: Annotated[float, Field(ge=0)] = Field(0.0, description="subtracted from the "
                                                   "distance (m): the sphere's radius")
@@ -142,34 +153,42 @@ class PointDistanceMap(Model):
     """Distance (m) between a point on one URDF frame and a point on another, less
     ``radius`` (the two spheres' radii together): self-collision pairs."""
 
-    type: Literal["point_distance"]
-    frame: str
-    offset: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
-    other_frame: str
-    other_offset: Annotated[Vector, Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
-    radius: Annotated[float, Field(ge=0)] = 0.0
+    type: Literal["point_distance"] = Field(
+        description="point_distance: distance between points on two frames (m)")
+    frame: str = Field(description="the first point's URDF frame")
+    offset: Annotated[Vector, Field(min_length=3, max_length=3)] = Field([0.0, 0.0, 0.0],
+        description="the first point in its frame (m)")
+    other_frame: str = Field(description="the second point's URDF frame")
+    other_offset: Annotated[Vector, Field(min_length=3, max_length=3)] = Field([0.0, 0.0, 0.0],
+        description="the second point in its frame (m)")
+    radius: Annotated[float, Field(ge=0)] = Field(0.0,
+        description="subtracted from the distance (m): both spheres' radii")
 
 
 class JointsMap(Model):
     """A subset of the parent's coordinates, by joint name (from root) or index."""
 
-    type: Literal["joints"]
-    joints: list[str | int] = Field(min_length=1)
+    type: Literal["joints"] = Field(description="joints: a subset of the parent's coordinates")
+    joints: list[str | int] = Field(min_length=1,
+        description="joint names (from root) or indices into the parent's coordinates")
 
 
 class AffineMap(Model):
     """y = A x + b."""
 
-    type: Literal["affine"]
-    A: list[Vector] = Field(min_length=1)
-    b: Vector | None = None
+    type: Literal["affine"] = Field(description="affine: y = A x + b")
+    A: list[Vector] = Field(min_length=1,
+        description="rows of A, each as long as the parent's dimension")
+    b: Vector | None = Field(None, description="offset, one per row of A; default zeros")
 
 
 class ExpressionMap(Model):
     """One math expression per output, in ``x`` (the parent's coordinates) and parameters."""
 
-    type: Literal["expression"]
-    expr: list[str] = Field(min_length=1)
+    type: Literal["expression"] = Field(description="expression: one math expression per output")
+    expr: list[str] = Field(min_length=1,
+        description="expressions in x[i] (the parent's coordinates), numbers, parameters ($name) "
+        "and sin, cos, sqrt, ... (docs/spec.md); never evaluated as code")
 
 
 MapSpec = Annotated[
@@ -180,23 +199,25 @@ MapSpec = Annotated[
 
 
 class NodeSpec(Model):
-    parent: str
-    map: MapSpec
+    parent: str = Field(description="the parent node: root or another node")
+    map: MapSpec = Field(description="the edge map from the parent's coordinates to this node's")
 
 
 # ------------------------------------------------------------------- leaves
 class ConstantMetric(Model):
-    type: Literal["constant"]
-    value: Positive
+    type: Literal["constant"] = Field(description="constant: M = value I")
+    value: Positive = Field(description="the metric's scale (dimensionless weight)")
 
 
 class DistanceMetric(Model):
     """Isotropic metric that blends from ``near`` at the goal to ``far`` away from it."""
 
-    type: Literal["distance"]
-    near: Positive
-    far: Positive
-    length: Positive = 0.2
+    type: Literal["distance"] = Field(
+        description="distance: M blends from near at the goal to far away from it")
+    near: Positive = Field(description="the metric's scale at the goal")
+    far: Positive = Field(description="the metric's scale far from the goal")
+    length: Positive = Field(0.2,
+        description="the blend's length scale (the node's units, m for points)")
 
 
 MetricSpec = Annotated[ConstantMetric | DistanceMetric, Field(discriminator="type")]
@@ -206,9 +227,14 @@ class PoseGoalSpec(Model):
     """A goal given in a runtime pose parameter [x, y, z, qw, qx, qy, qz]: the point
     ``offset`` (in the pose's frame; default its origin), or the direction ``axis``."""
 
-    pose: ParamRef
-    offset: Annotated[Vector, Field(min_length=3, max_length=3)] | None = None
-    axis: Annotated[Vector, Field(min_length=3, max_length=3)] | None = None
+    pose: ParamRef = Field(
+        description="a parameter of 7 numbers [x, y, z, qw, qx, qy, qz]: position (m) and unit "
+        "quaternion")
+    offset: Annotated[Vector, Field(min_length=3, max_length=3)] | None = Field(None,
+        description="the goal point in the pose's frame (m); default its origin")
+    axis: Annotated[Vector, Field(min_length=3, max_length=3)] | None = Field(None,
+        description="a direction in the pose's frame: the goal is its world direction (an axis "
+        "node's goal)")
 
     @model_validator(mode="after")
     def _one(self):
@@ -221,57 +247,82 @@ GoalSpec = VectorOrRef | PoseGoalSpec
 
 
 class AttractorLeaf(Model):
-    type: Literal["attractor"]
-    node: str
-    goal: GoalSpec
-    gain: Positive = 1.0
-    max_speed: Positive = 0.5
-    metric: Positive | MetricSpec = 10.0
+    type: Literal["attractor"] = Field(description="attractor: pull the node to a goal")
+    node: str = Field(description="the node whose coordinates are pulled")
+    goal: GoalSpec = Field(
+        description="the goal: a vector of the node's dimension, a parameter, or a goal in a pose "
+        "parameter")
+    gain: Positive = Field(1.0,
+        description="k (1/s): the desired velocity is -k (z - goal) near the goal")
+    max_speed: Positive = Field(0.5,
+        description="the desired speed far from the goal (the node's units per s, m/s for points)")
+    metric: Positive | MetricSpec = Field(10.0,
+        description="the leaf's metric: a number s (M = s I) or a metric object")
 
 
 class ObstacleLeaf(Model):
-    type: Literal["obstacle"]
-    node: str
-    gain: Positive = 1.0e-3
-    cutoff: Positive = 0.1
-    metric: Positive = 10.0
+    type: Literal["obstacle"] = Field(description="obstacle: a barrier on a distance node")
+    node: str = Field(description="a one-dimensional distance node (m)")
+    gain: Positive = Field(1.0e-3,
+        description="the barrier's gain (m^4/s: Phi = gain/2 (1/d - 1/cutoff)^2)")
+    cutoff: Positive = Field(0.1,
+        description="distance (m) beyond which the barrier and its metric are zero")
+    metric: Positive = Field(10.0,
+        description="the metric's scale at the obstacle (weight (1 - d/cutoff)^2)")
 
 
 class JointLimitsLeaf(Model):
-    type: Literal["joint_limits"]
-    node: str = "root"
-    gain: Positive = 1.0e-3
-    margin: NonNegative = 0.0
-    cutoff: Positive = 0.3
-    metric: Positive = 10.0
+    type: Literal["joint_limits"] = Field(
+        description="joint_limits: a barrier at each bounded joint's limits")
+    node: str = Field("root", description="root (the joint space)")
+    gain: Positive = Field(1.0e-3, description="the barriers' gain (rad^4/s for revolute joints)")
+    margin: NonNegative = Field(0.0,
+        description="the barriers sit this far inside the URDF limits (rad, m for prismatic "
+        "joints)")
+    cutoff: Positive = Field(0.3,
+        description="distance from the margin (rad) beyond which a barrier is zero")
+    metric: Positive = Field(10.0, description="the metric's scale at a limit")
 
 
 class PostureLeaf(Model):
-    type: Literal["posture"]
-    node: str = "root"
-    rest: VectorOrRef | None = None
-    gain: Positive = 1.0
-    metric: Positive = 0.1
+    type: Literal["posture"] = Field(description="posture: a weak pull to a rest configuration")
+    node: str = Field("root", description="the node pulled (root: the joint space)")
+    rest: VectorOrRef | None = Field(None,
+        description="the rest value (rad on root) or a parameter; default on root the middle of "
+        "each joint's range")
+    gain: Positive = Field(1.0, description="k (1/s): the desired velocity is -k (z - rest)")
+    metric: Positive = Field(0.1,
+        description="the metric's scale (small: it acts in the others' null space)")
 
 
 class RegularizerLeaf(Model):
-    type: Literal["regularizer"]
-    node: str
-    metric: Positive = 0.1
+    type: Literal["regularizer"] = Field(
+        description="regularizer: zero desired velocity, a constant metric (damping)")
+    node: str = Field(description="the node damped")
+    metric: Positive = Field(0.1, description="the metric's scale")
 
 
 class LearnedLeaf(Model):
     """A learnable leaf (paper IV.B): a latent diffeomorphism and a latent metric."""
 
-    type: Literal["learned"]
-    node: str
-    goal: GoalSpec
-    layers: Annotated[int, Field(ge=1, le=64)] = 10
-    features: Annotated[int, Field(ge=1, le=4096)] = 200
-    length_scale: Positive = 0.45
-    hidden: list[Annotated[int, Field(ge=1, le=4096)]] = Field(default_factory=lambda: [128, 64],
-                                                                min_length=1)
-    metric_eps: Positive = 1.0e-3
+    type: Literal["learned"] = Field(
+        description="learned: a latent diffeomorphism and metric, trained by treespec train")
+    node: str = Field(
+        description="the node the leaf acts on (a point, an axis, a joint subset, ...)")
+    goal: GoalSpec = Field(
+        description="the goal: a vector of the node's dimension, a parameter, or a goal in a pose "
+        "parameter")
+    layers: Annotated[int, Field(ge=1, le=64)] = Field(10,
+        description="coupling layers of the diffeomorphism")
+    features: Annotated[int, Field(ge=1, le=4096)] = Field(200,
+        description="random Fourier features per coupling layer")
+    length_scale: Positive = Field(0.45,
+        description="the features' length scale (the node's units, m for points)")
+    hidden: list[Annotated[int, Field(ge=1, le=4096)]] = Field(
+        default_factory=lambda: [128, 64], min_length=1,
+        description="hidden layer widths of the metric network")
+    metric_eps: Positive = Field(1.0e-3,
+        description="added to the metric's Cholesky diagonal: M >= metric_eps^2 I")
     potential: Literal["quadratic", "soft"] = Field(
         "quadratic", description="the latent potential of e = phi(z) - phi(z*): quadratic "
         "|e|^2 / 2 (the paper's); soft sqrt(|e|^2 + l^2) - l, whose gradient has unit "
@@ -280,27 +331,30 @@ class LearnedLeaf(Model):
     potential_length: Positive = Field(0.5, description="l of the soft potential before "
                                        "training (training adjusts it); about the size of "
                                        "the motion, in the node's units")
-    seed: Annotated[int, Field(ge=0)] = 0
+    seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the initial weights")
 
 
 class CollisionLeaf(Model):
     """Keep robot bodies off scene objects: expands into one distance node and one
     obstacle barrier per (body sphere, object) pair (see docs/spec.md#collision)."""
 
-    type: Literal["collision"]
-    node: Literal["root"] = "root"
+    type: Literal["collision"] = Field(
+        description="collision: keep the spec's bodies off scene objects (and each other)")
+    node: Literal["root"] = Field("root",
+        description="root (the leaf makes its own node of sphere centres)")
     bodies: Literal["all"] | Annotated[list[str], Field(min_length=1)] = Field(
         "all", description="names in the spec's bodies, or all")
     obstacles: Literal["all"] | Annotated[list[str], Field(min_length=0)] = Field(
         "all", description="names in the spec's scene, or all; [] for none")
     self_collision: list[Annotated[list[str], Field(min_length=2, max_length=2)]] = Field(
         default_factory=list, description="pairs of bodies kept apart: [[forearm, hand]]")
-    gain: Positive = Field(1.0e-3, description="the barrier's gain (m^2/s)")
+    gain: Positive = Field(1.0e-3, description="the barriers' gain (m^4/s: Phi = gain/2 "
+                           "(1/d - 1/cutoff)^2)")
     cutoff: Positive = Field(0.1, description="distance (m) beyond which a pair is ignored")
     cutoffs: dict[str, Positive] = Field(default_factory=dict, description="per scene object, "
                                          "a cutoff (m) instead of cutoff: smaller for an object "
                                          "a goal lies next to (a support to place on)")
-    metric: Positive = 10.0
+    metric: Positive = Field(10.0, description="the metric's scale at contact")
 
 
 LeafSpec = Annotated[
@@ -315,34 +369,39 @@ class TrainSpec(Model):
 
     demos: str | None = Field(None, description="an .npz file or a folder of CSV files, "
                               "relative to the spec")
-    mode: Literal["end_to_end", "independent", "single_link", "joint_space"] = "end_to_end"
+    mode: Literal["end_to_end", "independent", "single_link", "joint_space"] = Field("end_to_end",
+        description="end_to_end (the paper's eq. 12), independent, single_link or joint_space")
     single_link: str | None = Field(None, description="the learned leaf of single_link mode")
     weights: dict[str, Positive] = Field(default_factory=dict,
                                          description="lambda_k by task node; default 1")
     metric_penalty: NonNegative = Field(
         0.01, description="end_to_end: weight of the learned leaves' share of the root "
         "metric, tr(J^T M_k J) / tr(M_fixed), in the loss (docs/learning.md#metric-penalty)")
-    epochs: Annotated[int, Field(ge=1)] = 200
-    batch_size: Annotated[int, Field(ge=1)] = 256
-    lr: Positive = 1.0e-4
+    epochs: Annotated[int, Field(ge=1)] = Field(200, description="passes over the training states")
+    batch_size: Annotated[int, Field(ge=1)] = Field(256, description="states per Adam step")
+    lr: Positive = Field(1.0e-4, description="Adam's learning rate")
     lr_schedule: Literal["constant", "cosine"] = Field(
         "constant", description="cosine: the learning rate decays from lr to lr_final over "
         "the epochs (half a cosine)")
     lr_final: NonNegative = Field(0.0, description="the last epoch's learning rate (cosine)")
     clip: NonNegative = Field(0.0, description="clip the gradient's norm to this per step; "
                               "0: no clipping")
-    weight_decay: NonNegative = 1.0e-8
+    weight_decay: NonNegative = Field(1.0e-8, description="Adam's weight decay")
     compile: bool = Field(False, description="torch.compile the training step's loss: about 3x "
                           "faster epochs on CPU for a one-time compile (a minute the first "
                           "time, seconds from torch's cache); needs a C++ compiler")
-    validation: Annotated[float, Field(ge=0, lt=1)] = 0.1
-    patience: Annotated[int, Field(ge=1)] = 50
-    seed: Annotated[int, Field(ge=0)] = 0
+    validation: Annotated[float, Field(ge=0, lt=1)] = Field(0.1,
+        description="fraction of the states held out for the validation loss")
+    patience: Annotated[int, Field(ge=1)] = Field(50,
+        description="stop after this many epochs without a better validation loss")
+    seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the split and the batches")
     trim: Annotated[float, Field(ge=0, lt=1)] = Field(
         0.0, description="drop each demonstration's first samples, until its joint speed "
         "reaches this fraction of its peak (a velocity policy cannot start from rest)")
-    savgol_window: Annotated[int, Field(ge=3)] = 9
-    savgol_order: Annotated[int, Field(ge=1)] = 3
+    savgol_window: Annotated[int, Field(ge=3)] = Field(9,
+        description="Savitzky-Golay window (samples) for velocities of demonstrations without them")
+    savgol_order: Annotated[int, Field(ge=1)] = Field(3,
+        description="Savitzky-Golay polynomial order")
     hidden: list[Annotated[int, Field(ge=1)]] = Field(default_factory=lambda: [256, 256],
                                                       description="joint_space MLP layers")
 
@@ -355,37 +414,41 @@ Angles = Annotated[Vector, Field(min_length=3, max_length=3)] | ParamRef
 class BoxObject(Model):
     """A box of full side lengths ``size`` (m) centred at ``position``, rotated by ``rpy``."""
 
-    type: Literal["box"]
-    size: Annotated[list[Positive], Field(min_length=3, max_length=3)]
+    type: Literal["box"] = Field(description="box")
+    size: Annotated[list[Positive], Field(min_length=3, max_length=3)] = Field(
+        description="full side lengths (m) or a parameter")
     position: Position = Field(description="centre (m); may be a runtime parameter")
     rpy: Angles = Field([0.0, 0.0, 0.0], description="roll, pitch, yaw (rad); may be a "
                         "runtime parameter")
 
 
 class SphereObject(Model):
-    type: Literal["sphere"]
-    radius: Positive
-    position: Position
+    type: Literal["sphere"] = Field(description="sphere")
+    radius: Positive = Field(description="radius (m) or a parameter")
+    position: Position = Field(description="centre (m, world) or a parameter")
 
 
 class CylinderObject(Model):
     """A cylinder along its local z axis, ``length`` (m) long, centred at ``position``."""
 
-    type: Literal["cylinder"]
-    radius: Positive
-    length: Positive
-    position: Position
-    rpy: Angles = [0.0, 0.0, 0.0]
+    type: Literal["cylinder"] = Field(description="cylinder, its axis along its z")
+    radius: Positive = Field(description="radius (m) or a parameter")
+    length: Positive = Field(description="length along its axis (m) or a parameter")
+    position: Position = Field(description="centre (m, world) or a parameter")
+    rpy: Angles = Field([0.0, 0.0, 0.0],
+        description="orientation: roll, pitch, yaw (rad, R = Rz Ry Rx) or a parameter")
 
 
 class CapsuleObject(Model):
     """The points within ``radius`` of a segment ``length`` long along the local z axis."""
 
-    type: Literal["capsule"]
-    radius: Positive
-    length: Positive
-    position: Position
-    rpy: Angles = [0.0, 0.0, 0.0]
+    type: Literal["capsule"] = Field(
+        description="capsule: a cylinder with hemispherical ends, its axis along z")
+    radius: Positive = Field(description="radius (m) or a parameter")
+    length: Positive = Field(description="length of the cylinder part (m) or a parameter")
+    position: Position = Field(description="centre (m, world) or a parameter")
+    rpy: Angles = Field([0.0, 0.0, 0.0],
+        description="orientation: roll, pitch, yaw (rad, R = Rz Ry Rx) or a parameter")
 
 
 SceneObject = Annotated[BoxObject | SphereObject | CylinderObject | CapsuleObject,
@@ -403,7 +466,8 @@ class BodySpec(Model):
     """Spheres fixed to a link: the robot's collision geometry as the tree sees it."""
 
     link: str = Field(description="a URDF frame (link) name")
-    spheres: Annotated[list[BodySphere], Field(min_length=1)]
+    spheres: Annotated[list[BodySphere], Field(min_length=1)] = Field(
+        description="the body's spheres: each a link, a centre in its frame and a radius (m)")
 
 
 # --------------------------------------------------------------------- spec
@@ -411,13 +475,18 @@ class Spec(Model):
     """A whole treespec file."""
 
     treespec: int = Field(description="format version; this treespec reads version 1")
-    name: Name
-    robot: RobotSpec
-    parameters: dict[Name, float | Vector] = Field(default_factory=dict)
-    root: RootSpec = Field(default_factory=RootSpec)
-    nodes: dict[Name, NodeSpec] = Field(default_factory=dict)
-    leaves: dict[Name, LeafSpec] = Field(min_length=1)
-    train: TrainSpec = Field(default_factory=TrainSpec)
+    name: Name = Field(description="the policy's name: its C prefix and file names")
+    robot: RobotSpec = Field(
+        description="the root's robot: a URDF (or example-robot-data name) or a point system")
+    parameters: dict[Name, float | Vector] = Field(default_factory=dict,
+        description="runtime parameters by name: a number or a vector (their defaults); $name "
+        "refers to one")
+    root: RootSpec = Field(description="settings of the root's resolve", default_factory=RootSpec)
+    nodes: dict[Name, NodeSpec] = Field(default_factory=dict,
+        description="task nodes by name: parent and edge map")
+    leaves: dict[Name, LeafSpec] = Field(min_length=1,
+        description="leaves by name: hand-designed and learned subtask policies")
+    train: TrainSpec = Field(description="defaults of treespec train", default_factory=TrainSpec)
     scene: dict[Name, SceneObject] = Field(default_factory=dict, description="objects in the "
                                            "world frame: the obstacles of object_distance "
                                            "maps and collision leaves, and the world that "
