@@ -6,6 +6,7 @@ import csv
 
 import numpy as np
 from conftest import tree_from_text
+from test_learn_train import DISAGREE as DISAGREE_TREE
 
 from treespec import select
 from treespec.learn.demos import save_demos_npz
@@ -48,16 +49,11 @@ def test_the_ranking_is_success_then_time_to_the_goal(monkeypatch):
         assert by[20].validation == 1.0 / 20
 
 
-DISAGREE = """
-treespec: 1
-name: disagree
-robot: {dof: 2}
-root: {regularization: 0.01}
-leaves:
-  reach: {node: root, type: attractor, goal: [0.0, 0.0], metric: 1.0, gain: 1.0}
-  flow: {node: root, type: learned, goal: [0.0, 0.0], layers: 2, features: 16, hidden: [16]}
-train: {epochs: 30, lr: 5.0e-3, batch_size: 64, patience: 200}
-"""
+# the tree of test_learn_train's metric-penalty test, smaller and shorter
+DISAGREE = DISAGREE_TREE.replace("layers: 3, features: 30, hidden: [32, 16]",
+                                 "layers: 2, features: 16, hidden: [16]").replace(
+    "epochs: 60", "epochs: 30")
+assert "layers: 2" in DISAGREE and "epochs: 30" in DISAGREE
 
 
 def test_train_selects_on_rollouts_and_says_which(runner, tmp_path):
