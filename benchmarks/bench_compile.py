@@ -40,13 +40,14 @@ def workloads(tmp: Path):
     from treespec.lasa import load_shape
     from treespec.learn.data import build_training_data
     from treespec.learn.demos import load_spec_demos
+    from treespec.policy import compilable
     from treespec.spec import load_spec_text
     from treespec.tree import build_tree
 
     lasa = treespec.load(ROOT / "tasks" / "lasa.yaml")
     yield "LASA Leaf_1 (2-D, 1 leaf)", lasa, \
         build_training_data(lasa, bench_lasa._demos(load_shape("Leaf_1"))), 128
-    panda = build_tree(load_spec_text(bench_train.SPEC, "panda_learn3.yaml"))
+    panda = compilable(build_tree(load_spec_text(bench_train.SPEC, "panda_learn3.yaml")))
     path = bench_train.demos(tmp / "demos.npz")
     yield "Panda (7 joints, 3 leaves)", panda, \
         build_training_data(panda, load_spec_demos(panda, path)), 256

@@ -30,6 +30,7 @@ import numpy as np
 import treespec
 from treespec.codegen import STRICT_FLAGS, _mark_parameters_used
 from treespec.compile import forward, task_jacobians
+from treespec.policy import compilable
 from treespec.spec import load_spec_text
 from treespec.tree import build_tree
 
@@ -255,7 +256,8 @@ def main() -> None:
         print("  obstacles  leaves  SX instr.  export s  gcc s   ns/call")
         rows = []
         for k in counts:
-            t = build_tree(load_spec_text(obstacle_spec(k), "obs.yaml", ROOT / "examples"))
+            t = compilable(build_tree(load_spec_text(obstacle_spec(k), "obs.yaml",
+                                                     ROOT / "examples")))
             n_instr = t.compile(native=False).functions["policy"].n_instructions()
             te, tg, ns, _ = export_and_build(t, tmp)
             rows.append((k, len(t.leaves), n_instr, te, tg, ns))

@@ -109,6 +109,7 @@ def models(names=tuple(MODELS)) -> dict:
     import yaml
 
     from treespec import build_tree
+    from treespec.policy import compilable
     from treespec.spec import load_spec_text
 
     text = SPEC.read_text()
@@ -116,12 +117,12 @@ def models(names=tuple(MODELS)) -> dict:
     for name in names:
         potential = MODELS[name][0]
         if potential is None:
-            out[name] = build_tree(load_spec_text(text, str(SPEC), SPEC.parent))
+            out[name] = compilable(build_tree(load_spec_text(text, str(SPEC), SPEC.parent)))
             continue
         data = yaml.safe_load(text)
         data["leaves"]["flow"]["potential"] = potential
-        out[name] = build_tree(load_spec_text(yaml.safe_dump(data), f"{SPEC} ({potential})",
-                                              SPEC.parent))
+        out[name] = compilable(build_tree(load_spec_text(
+            yaml.safe_dump(data), f"{SPEC} ({potential})", SPEC.parent)))
     return out
 
 

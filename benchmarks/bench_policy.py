@@ -40,7 +40,8 @@ def timeit(fn, number: int, repeat: int = 7) -> float:
 
 def compile_times() -> dict[str, float]:
     import treespec
-    from treespec.compile import compile_functions
+    from treespec.blocks import compile_functions
+    from treespec.policy import compilable
     from treespec.spec import load_spec
     from treespec.tree import build_tree
 
@@ -49,7 +50,7 @@ def compile_times() -> dict[str, float]:
         with tempfile.TemporaryDirectory() as cache:
             os.environ["TREESPEC_CACHE"] = cache
             t0 = time.perf_counter()
-            tree = build_tree(load_spec(SPEC))
+            tree = compilable(build_tree(load_spec(SPEC)))
             t1 = time.perf_counter()
             compile_functions(tree)
             t2 = time.perf_counter()

@@ -31,6 +31,7 @@ from treespec.learn.demos import load_demos, save_demos_npz
 from treespec.learn.modules import LearnedLeafModule
 from treespec.learn.objectives import end_to_end_loss
 from treespec.learn.train import TrainConfig, train
+from treespec.policy import compilable
 from treespec.rollout import rollout
 from treespec.spec import load_spec_text
 from treespec.tree import build_tree
@@ -155,7 +156,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
         path = demos(tmp / "demos.npz")
-        tree = build_tree(load_spec_text(SPEC, "bench.yaml", ROOT))
+        tree = compilable(build_tree(load_spec_text(SPEC, "bench.yaml", ROOT)))
         t0 = time.perf_counter()
         demo_list = load_demos(path, tree.robot, tree.source.spec.robot.locked)
         data = build_training_data(tree, demo_list)

@@ -10,6 +10,7 @@ import pytest
 from click.testing import CliRunner
 from hypothesis import settings
 
+from treespec.policy import compilable
 from treespec.spec import load_spec_text
 from treespec.tree import build_tree
 
@@ -61,8 +62,8 @@ def pytest_sessionfinish(session, exitstatus):
 
 
 def tree_from_text(text: str, base_dir: Path = ROOT / "examples", file: str = "spec.yaml"):
-    """Build a Tree from inline YAML (dedented)."""
-    return build_tree(load_spec_text(textwrap.dedent(text), file, base_dir))
+    """Build a Tree from inline YAML (dedented), with its ``compile`` method."""
+    return compilable(build_tree(load_spec_text(textwrap.dedent(text), file, base_dir)))
 
 
 def central_jacobian(f, x: np.ndarray, h: float = 1e-6) -> np.ndarray:

@@ -90,7 +90,7 @@ def test_a_failed_collision_build_falls_back_with_a_warning(monkeypatch, tmp_pat
 
 def test_a_saved_collision_policy_loads_without_its_included_files(policies, tmp_path, rng):
     """The spec includes its bodies from another file: the saved spec holds them."""
-    from treespec.saved import load_policy
+    from treespec import load_policy
 
     tree, fast, _ = policies
     fast.save(tmp_path / "saved")

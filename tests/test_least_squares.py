@@ -130,7 +130,7 @@ def test_random_trees_match_brute_force(case):
 
 
 def test_panda_example_matches_pinocchio_least_squares(rng):
-    from treespec.tree import load
+    from treespec import load
 
     tree = load(ROOT / "examples" / "panda_reach.yaml")
     policy = tree.compile()

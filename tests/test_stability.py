@@ -14,9 +14,9 @@ from conftest import EXAMPLES, tree_from_text
 from hypothesis import HealthCheck, given, settings
 from test_least_squares import random_trees
 
+from treespec import load
 from treespec.demo import start_configuration
 from treespec.rollout import rollout
-from treespec.tree import load
 
 DT = 1e-3
 

@@ -8,14 +8,12 @@
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
-
-from .errors import SpecError, TreespecError  # noqa: E402  (after __version__, used by policy)
-from .policy import Policy  # noqa: E402
-from .saved import load_policy  # noqa: E402
-from .tree import Tree, build_tree, load  # noqa: E402
+from ._version import __version__
+from .errors import SpecError, TreespecError
+from .policy import Policy, compile_policy, load, load_policy
+from .tree import Tree, build_tree
 
 __all__ = [
-    "Policy", "SpecError", "Tree", "TreespecError", "__version__", "build_tree", "load",
-    "load_policy",
+    "Policy", "SpecError", "Tree", "TreespecError", "__version__", "build_tree", "compile_policy",
+    "load", "load_policy",
 ]

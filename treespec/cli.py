@@ -105,7 +105,7 @@ def cli() -> None:
 @reports_errors
 def validate(spec: Path) -> None:
     """Check SPEC and print a one-screen summary."""
-    from .tree import load
+    from .policy import load
 
     tree = load(spec)
     click.echo(tree.summary())
@@ -120,8 +120,8 @@ def info(spec: Path) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from .compile import compile_functions
-    from .tree import load
+    from .blocks import compile_functions
+    from .policy import load
 
     tree = load(spec)
     click.echo(tree.summary())
@@ -147,7 +147,7 @@ def info(spec: Path) -> None:
 @reports_errors
 def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_check: bool) -> None:
     """Compile SPEC and write the policy to OUT (with manifest.json)."""
-    from .tree import load
+    from .policy import load
 
     policy = load(spec).compile(weights=weights, native=False, check_spec=not no_check)
     if target == "casadi":
@@ -193,7 +193,7 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
           lr_schedule, weight_decay, metric_penalty, seed, single_link, compile_, device,
           resume, select_starts, select_duration, select_tolerance) -> None:
     """Train SPEC's learned leaves on demonstrations; write OUT/weights.safetensors."""
-    from .tree import load
+    from .policy import load
 
     tree = load(spec)
     from .learn.train import TrainConfig
@@ -286,7 +286,7 @@ def clearance(spec: Path, demos: Path | None, margin: float) -> None:
     """How close SPEC's demonstrations come to each object of its collision leaves, and
     the cutoffs that keep the barriers off them (to paste into the leaves' cutoffs)."""
     from .learn.checks import clearances
-    from .tree import load
+    from .policy import load
 
     tree = load(spec)
     if not tree.groups:
@@ -344,7 +344,7 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
                 no_check, explain) -> None:
     """Integrate qd = pi(q) from one or many starts; write trajectories and plots."""
     from .evaluate import parse_params, parse_starts, run_rollout
-    from .tree import load
+    from .policy import load
 
     _steps(duration, dt)
     tree = load(spec)
@@ -375,7 +375,7 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
 def evaluate_cmd(spec, weights, demos, starts, duration, dt, tolerance, out, no_check) -> None:
     """Position and orientation error against DEMOS; success rate from novel starts."""
     from .evaluate import parse_starts, run_evaluate
-    from .tree import load
+    from .policy import load
 
     _steps(duration, dt)
     tree = load(spec)
@@ -433,7 +433,7 @@ def _robot_of(value: str):
     from .spec.source import SourceMap
 
     if value.endswith((".yaml", ".yml")):
-        from .tree import load
+        from .policy import load
 
         return load(Path(value)).robot
     smap = SourceMap(value)
@@ -459,7 +459,7 @@ def schema() -> None:
 def view(spec: Path, q: str, params, out: Path) -> None:
     """Draw the robot of SPEC at a configuration, its body spheres and the scene (PNG)."""
     from .evaluate import parse_params, parse_starts
-    from .tree import load
+    from .policy import load
     from .view import draw_scene
 
     tree = load(spec)
@@ -478,7 +478,7 @@ def view(spec: Path, q: str, params, out: Path) -> None:
 def graph(spec: Path, out: Path) -> None:
     """Draw SPEC's transform tree (root, task nodes, leaves) to a PNG."""
     from .plots import draw_tree
-    from .tree import load
+    from .policy import load
 
     draw_tree(load(spec), out)
     click.echo(f"wrote {out}")

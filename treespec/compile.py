@@ -12,8 +12,6 @@ and the resolve is an explicit Cholesky solve of (M_r + eps_r I) qd = p_r.
 
 from __future__ import annotations
 
-import threading
-from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -160,84 +158,3 @@ def training_function(tree: Tree) -> ca.Function:
     for n in nodes:
         outs += [g.z[n], ca.densify(J[n])]
     return ca.Function(f"{tree.name}_training", [g.q, g.P], outs, SX_OPTS)
-
-
-class FunctionTable(Mapping):
-    """CasADi Functions of a compiled tree by role (``policy``, ``terms``, ``potential``,
-    ``task_<node>``, ``leaf_<leaf>``, ``distances_<collision leaf>``, ``c_policy``,
-    ``c_potential``), each named ``<policy>_<role>``.
-
-    A Function is built when it is first looked up (CasADi's common-subexpression pass
-    over a large tree takes seconds, and a policy that runs as C needs few of them);
-    the tree's graph is built once, for the first of them.
-    """
-
-    def __init__(self, tree: Tree):
-        self._tree = tree
-        self._graph: Graph | None = None
-        self._jacobians: dict | None = None
-        self._built: dict[str, ca.Function] = {}
-        self._lock = threading.Lock()
-        roles = ["policy", "terms", "potential", *(f"task_{n}" for n in tree.nodes),
-                 *(f"leaf_{k}" for k in tree.leaves), *(f"distances_{k}" for k in tree.groups),
-                 "c_policy", "c_potential"]
-        self._roles = dict.fromkeys(roles)
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._roles)
-
-    def __len__(self) -> int:
-        return len(self._roles)
-
-    def __contains__(self, role: object) -> bool:
-        return role in self._roles
-
-    def __getitem__(self, role: str) -> ca.Function:
-        if role not in self._roles:
-            raise KeyError(role)
-        with self._lock:
-            if role not in self._built:
-                self._build(role)
-            return self._built[role]
-
-    def _fn(self, what: str, outs: list, onames: list[str]) -> ca.Function:
-        g = self._graph
-        assert g is not None
-        opts = SX_OPTS if isinstance(g.q, ca.SX) else {}
-        return ca.Function(f"{self._tree.name}_{what}", [g.q, g.P], outs, ["q", "params"],
-                           onames, opts)
-
-    def _build(self, role: str) -> None:
-        tree = self._tree
-        if role in ("c_policy", "c_potential"):
-            from .blocks import deploy_functions
-
-            self._built.update(deploy_functions(tree))
-            return
-        if self._graph is None:
-            self._graph = build_graph(tree)
-            self._jacobians = task_jacobians(tree, self._graph.J_edge, type(self._graph.q))
-        g, J = self._graph, self._jacobians
-        assert J is not None
-        kind, _, name = role.partition("_")
-        if role == "policy":
-            f = self._fn("policy", [g.qd], ["qd"])
-        elif role == "terms":
-            f = self._fn("terms", [g.M_root, g.p_root], ["M", "p"])
-        elif role == "potential":
-            f = self._fn("potential", [g.potential], ["phi"])
-        elif kind == "task":
-            f = self._fn(role, [g.z[name], J[name]], ["z", "J"])
-        elif kind == "leaf":
-            pk, Mk, _ = g.leaf_terms[name]
-            Jk = J[tree.leaves[name].node]
-            f = self._fn(role, [Jk.T @ pk, Jk.T @ Mk @ Jk], ["p", "M"])
-        else:  # every pair's signed distance of a collision leaf, and its Jacobian
-            leaf: Any = tree.leaves[name]  # a Collision leaf
-            d = leaf.distances(g.z[leaf.node], g.P)
-            f = self._fn(role, [d, ca.jacobian(d, g.q)], ["d", "J"])
-        self._built[role] = f
-
-
-def compile_functions(tree: Tree) -> FunctionTable:
-    return FunctionTable(tree)

@@ -9,8 +9,8 @@ import numpy as np
 
 from .leaves.attractor import Attractor
 from .leaves.posture import Posture
+from .policy import load
 from .rollout import rollout
-from .tree import load
 
 
 def start_configuration(tree) -> np.ndarray:

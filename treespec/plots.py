@@ -12,21 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import TreespecError
+from .figures import pyplot, save_figure
 
 COLORS = {"root": "#f4d58d", "node": "#ffffff", "fixed": "#d0d0d0", "learned": "#8ab6e8",
           "latent": "#9bd49b"}
-
-
-def _pyplot():
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        raise TreespecError("drawing needs matplotlib: pip install 'treespec[plot]'") from None
-    return plt
 
 
 def tree_layout(tree) -> dict[str, tuple[float, float, str, str]]:
@@ -63,7 +52,7 @@ def tree_layout(tree) -> dict[str, tuple[float, float, str, str]]:
 
 
 def draw_tree(tree, path: str | Path) -> Path:
-    plt = _pyplot()
+    plt = pyplot()
     boxes = tree_layout(tree)
     width = max(x for x, *_ in boxes.values()) + 1
     height = max(y for _, y, *_ in boxes.values()) + 1
@@ -95,23 +84,12 @@ def draw_tree(tree, path: str | Path) -> Path:
     return save_figure(fig, path, 130)
 
 
-def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
-    """Lay out, write as PNG and close a figure."""
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
-
-
 def plot_paths(positions: np.ndarray, path: str | Path, demos: list[np.ndarray] | None = None,
                scene=None, title: str = "", pvec: np.ndarray | None = None) -> Path:
     """End-effector paths in 3-D: rollouts (T, N, 3) solid with their starts marked,
     demonstrations (each (T, 3)) dashed, and the scene: the tree's objects (name ->
     SceneObject) drawn at their pose for the parameter vector ``pvec``."""
-    plt = _pyplot()
+    plt = pyplot()
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
     draw_paths(ax, positions, demos, scene, pvec)
@@ -147,7 +125,7 @@ def draw_paths(ax, positions: np.ndarray, demos=None, scene=None, pvec=None,
 def plot_joints(t: np.ndarray, Q: np.ndarray, names: list[str], path: str | Path,
                 lower=None, upper=None) -> Path:
     """Joint trajectories (T, N, dof), one panel per joint, limits dotted."""
-    plt = _pyplot()
+    plt = pyplot()
     dof = Q.shape[-1]
     cols = min(dof, 4)
     rows = (dof + cols - 1) // cols
@@ -173,7 +151,7 @@ def plot_joints(t: np.ndarray, Q: np.ndarray, names: list[str], path: str | Path
 def plot_explain(t: np.ndarray, share: np.ndarray, leaves: list[str], dist: np.ndarray,
                  goals: list[str], path: str | Path) -> Path:
     """Each leaf's share of the root metric (top) and each goal's distance (bottom)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, (a, b) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for j, name in enumerate(leaves):
         a.plot(t, share[:, j], label=name, lw=1.2)

@@ -10,15 +10,24 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from . import __version__
+from ._version import __version__
+from .blocks import compile_functions, deploy_functions
+from .codegen import export_c
+from .collision_c import fast_collisions
 from .errors import NativeBuildError, NonFiniteError, TreespecError, TreespecWarning, did_you_mean
+from .learned_c import fast_leaves
+from .native import NativeFunction, build_library
 from .params import Params
-from .weights import weights_key
+from .saved import cross_check, read_saved, save_policy
+from .spec import load_spec
+from .tree import Tree, build_tree
+from .weights import apply_weights, load_weights, weights_key
 
 
 class Policy:
@@ -54,8 +63,6 @@ class Policy:
     # ------------------------------------------------------------ building
     @classmethod
     def from_tree(cls, tree, native: bool = True) -> Policy:
-        from .compile import compile_functions
-
         return cls(tree.name, tree.robot.joint_names, tree.params, compile_functions(tree),
                    build_manifest(tree), native, tree)
 
@@ -70,10 +77,6 @@ class Policy:
         if not self._fast_built:
             self._fast_built = True
             if self._tree is not None:
-                from .blocks import deploy_functions
-                from .collision_c import fast_collisions
-                from .learned_c import fast_leaves
-
                 try:
                     leaf_functions, source = fast_leaves(self._tree)
                     kernels, kernel_source = fast_collisions(self._tree)
@@ -88,8 +91,6 @@ class Policy:
         return self._fast
 
     def _build_native(self):
-        from .native import NativeFunction, build_library
-
         fast = self.fast
         f, extra = (fast[0]["c_policy"], fast[1]) if fast else (self.functions["c_policy"], "")
         # learned leaves' loops vectorise only at -O3 with the machine's vector width (4x here);
@@ -295,14 +296,10 @@ class Policy:
     def save(self, directory: str | Path) -> Path:
         """Write the policy as data: its spec, URDF and weights, every CasADi Function
         (for use without treespec) and ``manifest.json`` (see :mod:`treespec.saved`)."""
-        from .saved import save_policy
-
         return save_policy(self, directory)
 
     def export_c(self, directory: str | Path, build: bool = True):
         """Write the dependency-free C99 export (see :mod:`treespec.codegen`)."""
-        from .codegen import export_c
-
         return export_c(self, directory, build)
 
     def __repr__(self) -> str:
@@ -330,3 +327,53 @@ def build_manifest(tree) -> dict:
     }
 
 
+def compile_policy(tree: Tree, weights: str | Path | None = None, native: bool = True,
+                   check_spec: bool = True) -> Policy:
+    """Compile ``tree`` into a callable :class:`Policy`.
+
+    ``weights``: a file written by ``treespec train``; its learned weights are baked
+    into the CasADi graph as constants (no torch at run time). ``check_spec=False``
+    uses weights trained for other learned leaves or another tree above them, as long
+    as the shapes fit. ``native``: call the policy through a compiled C library (built
+    once and cached) when a C compiler is available.
+    """
+    if weights is None:
+        return Policy.from_tree(tree, native=native)
+    tree = tree.copy()
+    loaded = load_weights(weights)
+    if not loaded.complete:
+        warnings.warn(f"{weights}: a checkpoint of training run {loaded.run} at epoch "
+                      f"{loaded.epoch}, which had not finished (its best weights so far)",
+                      TreespecWarning, stacklevel=3)
+    apply_weights(tree, loaded, weights, check_spec=check_spec)
+    return Policy.from_tree(tree, native=native)
+
+
+@dataclass
+class CompilableTree(Tree):
+    """A tree that compiles itself (what :func:`treespec.load` returns):
+    ``tree.compile(...)`` is :func:`compile_policy` ``(tree, ...)``."""
+
+    def compile(self, weights: str | Path | None = None, native: bool = True,
+                check_spec: bool = True) -> Policy:
+        return compile_policy(self, weights, native, check_spec)
+
+
+def compilable(tree: Tree) -> CompilableTree:
+    """``tree`` with a ``compile`` method (the same data, not a copy)."""
+    if isinstance(tree, CompilableTree):
+        return tree
+    return CompilableTree(**{f.name: getattr(tree, f.name) for f in fields(Tree)})
+
+
+def load(path: str | Path) -> CompilableTree:
+    """Read a spec file and build its tree (located errors on bad input)."""
+    return compilable(build_tree(load_spec(path)))
+
+
+def load_policy(directory: str | Path, native: bool = True) -> Policy:
+    """Load a policy written by :meth:`Policy.save`: checked, then rebuilt from its data."""
+    tree, manifest = read_saved(directory)
+    policy = Policy.from_tree(tree, native=native)
+    cross_check(Path(directory), manifest, policy)
+    return policy

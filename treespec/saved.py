@@ -1,4 +1,4 @@
-"""Saved policies: a folder of data that :func:`load_policy` rebuilds the policy from.
+"""Saved policies: a folder of data that :func:`treespec.load_policy` rebuilds the policy from.
 
 A saved policy holds
 
@@ -23,6 +23,10 @@ import re
 from pathlib import Path
 
 from .errors import TreespecError
+from .spec import load_spec_text
+from .spec.source import read_text
+from .tree import build_tree
+from .weights import apply_weights, load_weights, save_weights, tree_weights
 
 MANIFEST = "manifest.json"
 SPEC, URDF, WEIGHTS = "spec.yaml", "robot.urdf", "weights.safetensors"
@@ -44,8 +48,6 @@ def _sha256(path: Path) -> str:
 
 def save_policy(policy, directory: str | Path) -> Path:
     """Write ``policy`` into ``directory`` (see the module's docstring)."""
-    from .weights import save_weights, tree_weights
-
     tree = policy._tree
     if tree is None:
         raise TreespecError("this policy was not compiled from a tree and cannot be saved")
@@ -103,13 +105,10 @@ def _check_files(directory: Path, files: dict) -> None:
                                    "folder is damaged or was edited); save the policy again")
 
 
-def load_policy(directory: str | Path, native: bool = True):
-    """Load a policy written by :meth:`Policy.save`: checked, then rebuilt from its data."""
-    from .spec import load_spec_text
-    from .spec.source import read_text
-    from .tree import build_tree
-    from .weights import apply_weights, load_weights
-
+def read_saved(directory: str | Path):
+    """The tree of a policy written by :meth:`Policy.save` (its files checked against the
+    manifest first), and the manifest; :func:`treespec.load_policy` compiles it and
+    :func:`cross_check` s the result."""
     directory = Path(directory)
     manifest = _manifest(directory)
     files = manifest["files"]
@@ -122,14 +121,10 @@ def load_policy(directory: str | Path, native: bool = True):
     if WEIGHTS in files:
         tree = tree.copy()
         apply_weights(tree, load_weights(directory / WEIGHTS), directory / WEIGHTS)
-    from .policy import Policy
-
-    policy = Policy.from_tree(tree, native=native)
-    _cross_check(directory, manifest, policy)
-    return policy
+    return tree, manifest
 
 
-def _cross_check(directory: Path, manifest: dict, policy) -> None:
+def cross_check(directory: Path, manifest: dict, policy) -> None:
     """The rebuilt policy must be the one the manifest describes."""
     ours = policy.manifest
     for key in ("name", "dof", "joint_names", "parameters", "nodes", "leaves"):

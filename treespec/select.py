@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .metrics import first_within, judge
+from .policy import compile_policy
 from .rollout import rollout
 
 
@@ -46,7 +47,7 @@ def _policy(tree, weights):
         path = save_weights(Path(tmp) / "candidate.safetensors", weights)
         if weights.mode == "joint_space":
             return load_joint_space(path)
-        return tree.compile(weights=path)
+        return compile_policy(tree, weights=path)
 
 
 def select_by_rollout(tree, candidates: list, starts: np.ndarray, duration: float, dt: float,
@@ -55,7 +56,7 @@ def select_by_rollout(tree, candidates: list, starts: np.ndarray, duration: floa
     (chosen Weights, every Candidate in the order given). ``history``: the run's
     (epoch, train, validation) rows, for the validation loss of each."""
     validation = {int(e): float(v) for e, _, v in history or []}
-    tasks = tree.compile(native=False)  # the goals' task maps (a joint-space policy has none)
+    tasks = compile_policy(tree, native=False)  # the goals' task maps (joint_space has none)
     steps = int(round(duration / dt))
     scored = []
     for w in candidates:

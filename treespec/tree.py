@@ -8,12 +8,11 @@ references. Past it, the compiler trusts the IR.
 from __future__ import annotations
 
 import copy
-import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from .collision import CollisionGroup, expand_collisions
-from .errors import SpecError, TreespecError, TreespecWarning, did_you_mean
+from .errors import SpecError, TreespecError, did_you_mean
 from .geometry.objects import SceneObject, build_scene
 from .leaves import LEAVES, Leaf, LeafContext
 from .leaves.collision import Collision
@@ -67,30 +66,6 @@ class Tree:
     def task_nodes(self) -> list[Node]:
         """Every node but the root, parents before children."""
         return [n for n in self.nodes.values() if n.parent is not None]
-
-    def compile(self, weights: str | Path | None = None, native: bool = True,
-                check_spec: bool = True):
-        """Compile into a callable :class:`~treespec.policy.Policy`.
-
-        ``weights``: a file written by ``treespec train``; its learned weights
-        are baked into the CasADi graph as constants (no torch at run time).
-        ``check_spec=False`` uses weights trained for other learned leaves or
-        another tree above them, as long as the shapes fit.
-        """
-        from .policy import Policy
-
-        if weights is None:
-            return Policy.from_tree(self, native=native)
-        from .weights import apply_weights, load_weights
-
-        tree = self.copy()
-        loaded = load_weights(weights)
-        if not loaded.complete:
-            warnings.warn(f"{weights}: a checkpoint of training run {loaded.run} at epoch "
-                          f"{loaded.epoch}, which had not finished (its best weights so far)",
-                          TreespecWarning, stacklevel=2)
-        apply_weights(tree, loaded, weights, check_spec=check_spec)
-        return Policy.from_tree(tree, native=native)
 
     def copy(self) -> Tree:
         """A copy whose leaves and node lists can change without touching this tree."""
@@ -172,7 +147,8 @@ def _order(spec_nodes: dict, smap) -> list[str]:
 def hand_designed(tree: Tree) -> Tree:
     """The same tree without its learned leaves (and their training settings): the
     untrained, hand-designed default that learning is compared with."""
-    return build_tree(without_learned(tree.source))
+    bare = build_tree(without_learned(tree.source))
+    return type(tree)(**{f.name: getattr(bare, f.name) for f in fields(Tree)})
 
 
 def build_tree(loaded: LoadedSpec, urdf: Path | None = None) -> Tree:
@@ -222,9 +198,11 @@ def build_tree(loaded: LoadedSpec, urdf: Path | None = None) -> Tree:
                 groups)
 
 
-def load(path: str | Path) -> Tree:
-    """Load, validate and check a spec file: ``treespec.load('arm.yaml') -> Tree``."""
+def load_tree(path: str | Path) -> Tree:
+    """Load, validate and check a spec file into its tree (the data; compiling is
+    :func:`treespec.compile_policy`, and :func:`treespec.load` gives a tree that has a
+    ``compile`` method)."""
     return build_tree(load_spec(path))
 
 
-__all__ = ["Node", "Tree", "build_tree", "load", "TreespecError"]
+__all__ = ["Node", "Tree", "build_tree", "load_tree", "TreespecError"]

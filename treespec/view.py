@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .plots import _pyplot, save_figure
+from .figures import pyplot, save_figure
 
 
 def _sphere_mesh(centre, radius, n: int = 10):
@@ -59,7 +59,7 @@ def draw_scene(tree, q: np.ndarray, path: str | Path, params: dict | None = None
     """The robot at ``q`` (joint order of the tree), its spheres and the scene, as a PNG."""
     import pinocchio as pin
 
-    plt = _pyplot()
+    plt = pyplot()
     pvec = tree.params.pack(params or {})
     model = tree.robot.model
     data = model.createData()
