@@ -20,7 +20,6 @@ import argparse
 import json
 import os
 import platform
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -28,47 +27,17 @@ from pathlib import Path
 import numpy as np
 from _report import write_block
 
+from treespec.tasks import HORIZON, TOLERANCE, novel_starts
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tasks"))
 
 MODES = ("default", "end_to_end", "independent", "single_link", "joint_space")
 TRAINED = MODES[1:]  # "default": the spec without its learned leaves, nothing trained
 METRICS = ("position_error", "orientation_error", "success", "reached_2x", "train_seconds")
-TOLERANCE = 0.03  # m for points; the axes' goals are unit vectors (about rad)
-DURATION = 12.0  # s of rollout from a novel start
+DURATION = HORIZON  # s of rollout from a novel start
 DT = 0.02  # s, its step
 NOVEL = 10
 SELECT = 5  # held-out starts of the selection on rollouts
-
-
-def novel_starts(name: str, tree, n: int = NOVEL, seed: int = 100) -> np.ndarray:
-    """Starts the demonstrations never used: the start region widened by half, wider
-    yaws, new null-space preferences; each is where a demonstration of its own would
-    start (settled by the demonstrator's IK) and one the demonstrator completes the task
-    from (collision-free, inside the limits with its clearance), so that every start
-    has a way to the goal: an IK branch whose wrist cannot turn to the goal pose inside
-    the joint limits is not a start of this task."""
-    from make_demos import TASKS, preference
-
-    from treespec.demonstrator import Demonstrator, Intent
-    from treespec.scene import CollisionChecker
-
-    task = TASKS[name]
-    dem = Demonstrator(tree, checker=CollisionChecker.from_tree(tree))
-    rng = np.random.default_rng(seed)
-    out: list[np.ndarray] = []
-    for _ in range(50 * n):
-        if len(out) == n:
-            return np.array(out)
-        pref = preference(rng)
-        pos = np.array(task["start"]) + rng.uniform(-1.5, 1.5, 3) * task["spread"]
-        rpy = task["start_rpy"] + np.array([0.0, 0.0, rng.uniform(-0.45, 0.45)])
-        intent = Intent(pos, [np.array(v) for v in task["via"]], np.array(task["goal"]), rpy,
-                        task["goal_rpy"], task["duration"], pref)
-        demo = dem.run(intent, pref)
-        if not dem.check(demo):
-            out.append(demo.q[0])
-    raise RuntimeError(f"{name}: the demonstrator completes the task from too few starts")
 
 
 def trained_policy(tree, weights, mode: str):

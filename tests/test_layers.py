@@ -20,7 +20,7 @@ LAYERS = [
     ("policy", ["policy", "saved"]),
     ("learning", ["learn"]),
     ("applications", ["rollout", "metrics", "evaluate", "scene", "demonstrator", "lasa",
-                      "plots", "view", "figures", "select", "demo"]),
+                      "plots", "view", "figures", "select", "demo", "tasks"]),
     ("CLI", ["cli", ""]),
 ]
 

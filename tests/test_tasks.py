@@ -75,20 +75,16 @@ def test_the_hand_designed_default_fails_from_novel_starts(task):
     """Without its learned leaves (attractor, axis attractors, joint limits and the
     collision leaf of the scene) the task's default succeeds from at most 2 of the
     benchmark's 10 novel starts: the tasks test learning. The demonstrator completes the
-    task from every one of them (bench_tasks.novel_starts)."""
-    import sys
-
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    import bench_tasks
-
+    task from every one of them (treespec.tasks.novel_starts)."""
     from treespec.metrics import success_from
+    from treespec.tasks import HORIZON, TOLERANCE, novel_starts
     from treespec.tree import hand_designed
 
     name, tree, _ = task
-    starts = bench_tasks.novel_starts(name, tree)
+    starts = novel_starts(name, tree)
     default = hand_designed(tree)
     assert "keep_out" in default.leaves and not any(x.learnable for x in default.leaves.values())
-    outcomes = success_from(default.compile(), tree, starts, bench_tasks.DURATION, 0.02,
-                            bench_tasks.TOLERANCE, CollisionChecker.from_tree(tree),
+    outcomes = success_from(default.compile(), tree, starts, HORIZON, 0.02, TOLERANCE,
+                            CollisionChecker.from_tree(tree),
                             tasks=tree.compile(native=False))  # every goal of the task
     assert np.mean([o.success for o in outcomes]) <= DEFAULT_SUCCESS
