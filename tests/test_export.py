@@ -240,3 +240,22 @@ def test_example_under_valgrind(exported):
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert "ERROR SUMMARY: 0 errors" in proc.stderr
+
+
+def test_the_export_of_a_saved_policy_is_the_export_of_its_spec(tmp_path):
+    """The same spec (with a learned leaf and a collision leaf) exported from a fresh
+    compile and from the policy saved and loaded back: every file byte for byte (the
+    manifest holds no path of the machine that exported it)."""
+    from treespec import load_policy
+
+    policy = load(ROOT / "tasks" / "placing2.yaml").compile()  # learned and collision leaves
+    policy.save(tmp_path / "saved")
+    again = load_policy(tmp_path / "saved")
+    policy.export_c(tmp_path / "fresh", build=False)
+    again.export_c(tmp_path / "loaded", build=False)
+    names = sorted(p.name for p in (tmp_path / "fresh").iterdir())
+    assert names == sorted(p.name for p in (tmp_path / "loaded").iterdir()) and len(names) >= 6
+    for name in names:
+        assert (tmp_path / "fresh" / name).read_bytes() == \
+            (tmp_path / "loaded" / name).read_bytes(), name
+    assert str(tmp_path) not in (tmp_path / "fresh" / "manifest.json").read_text()

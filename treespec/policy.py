@@ -314,7 +314,6 @@ def build_manifest(tree) -> dict:
         "name": tree.name,
         "spec_sha256": tree.source.sha256,
         "weights_key": weights_key(tree),
-        "spec_file": tree.source.source.file,
         "dof": tree.robot.dof,
         "joint_names": tree.robot.joint_names,
         "parameters": tree.params.layout(),
