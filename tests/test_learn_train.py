@@ -463,7 +463,9 @@ def test_soft_potential_trains_its_length_and_compiles(tmp_path):
     trained = tree.copy()
     apply_weights(trained, load_weights(result.weights), result.weights)
     log_length = trained.leaves["flow"].weights["potential.log_length"]
-    assert abs(log_length[0] - np.log(0.05)) > 1e-4  # it moved
+    initial = tree.leaves["flow"].weights["potential.log_length"]
+    assert abs(initial[0] - np.log(tree.leaves["flow"].spec.potential_length)) < 1e-12
+    assert abs(log_length[0] - initial[0]) > 1e-4  # training moved it
     leaf = trained.leaves["flow"]
     module = LearnedLeafModule(leaf.spec, leaf.dim, leaf.weights)
     Q = np.random.default_rng(4).uniform(-0.6, 0.6, size=(30, 2))
