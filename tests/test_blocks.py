@@ -41,3 +41,24 @@ def test_partition_groups_leaves_by_anchor():
             assert a not in seen
             seen.append(a)
     assert anchor(tree, "hand_clear") == "hand" and anchor(tree, "root") == "root"
+
+
+def test_multi_block_deployment_with_frame_anchors_matches_the_single_graph(rng):
+    """The Panda example (frame nodes as anchors, leaves below them and on the root) cut
+    into blocks of 1, 2 and 5 leaves: the blocks' pullback from the anchors equals the
+    single graph's to 1e-12, at random configurations and parameters."""
+    tree = load(ROOT / "examples" / "panda_reach.yaml")
+    assert {anchor(tree, tree.leaves[k].node) for k in tree.leaves} - {"root"}  # frames
+    policy = tree.compile(native=False)
+    for size in (1, 2, 5):
+        assert len(partition(tree, size)) > 1
+        deployed = deploy_functions(tree, size)
+        for _ in range(10):
+            q = rng.uniform(tree.robot.lower, tree.robot.upper)
+            P = tree.params.defaults + rng.normal(scale=0.05, size=tree.params.size)
+            ref = np.asarray(policy.functions["policy"](q, P)).ravel()
+            got = np.asarray(deployed["c_policy"](q, P)).ravel()
+            assert np.abs(got - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max()), size
+            phi_ref = float(policy.functions["potential"](q, P))
+            assert abs(float(deployed["c_potential"](q, P)) - phi_ref) <= \
+                1e-12 * max(1.0, abs(phi_ref))

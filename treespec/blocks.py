@@ -32,6 +32,7 @@ from .compile import (
     build_graph,
     has_learned,
     kinematics_function,
+    pull_back,
     resolve_function,
     task_jacobians,
 )
@@ -95,23 +96,14 @@ def _block(tree: Tree, index: int, leaves: list[str], anchors: list[str],
     for node in tree.task_nodes():  # topological order
         if node.name in needed:
             z[node.name], J_edge[node.name] = node.edge.forward(z[node.parent_name], P)
-    p = {n: sym.zeros(tree.nodes[n].dim) for n in (*z, *needed)}
-    M = {n: sym.zeros(tree.nodes[n].dim, tree.nodes[n].dim) for n in p}
-    phi = sym(0)
+    terms, phi = {}, sym(0)
     for k in leaves:
         leaf = tree.leaves[k]
-        if k in leaf_functions:
-            pk, Mk, phik = leaf_functions[k](z[leaf.node], P)
-        else:
-            pk, Mk, phik = leaf.evaluate(z[leaf.node], P)
-        p[leaf.node] += pk
-        M[leaf.node] += Mk
+        f = leaf_functions[k] if k in leaf_functions else leaf.evaluate
+        pk, Mk, phik = f(z[leaf.node], P)
+        terms[k] = (pk, Mk)
         phi += phik
-    for node in reversed(tree.task_nodes()):
-        if node.name in needed:
-            Je = J_edge[node.name]
-            p[node.parent_name] += Je.T @ p[node.name]
-            M[node.parent_name] += Je.T @ M[node.name] @ Je
+    p, M = pull_back(tree, terms, J_edge, (*z, *needed), sym)  # the edges of the block only
     p_r, M_r = p["root"], M["root"]
     for c in anchors:
         p_r += J_anchor[c].T @ p[c]

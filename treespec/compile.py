@@ -112,6 +112,30 @@ def task_jacobians(tree: Tree, J_edge: dict, sym=ca.SX) -> dict:
     return J
 
 
+def pull_back(tree: Tree, terms: dict[str, tuple[Any, Any]], J_edge: dict[str, Any],
+              nodes, sym) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The backward pass, the one for the whole graph and for the deployable blocks:
+    each leaf's (p_k, M_k) summed at its node, then, from the leaves to the root over
+    every edge in ``J_edge`` (reverse topological order),
+
+        p_u += J_e^T p_v,        M_u += J_e^T M_v J_e        (edge e: u -> v).
+
+    ``nodes``: those whose sums are kept (every node the edges and leaves touch).
+    Returns p and M by node."""
+    p = {n: sym.zeros(tree.nodes[n].dim) for n in nodes}
+    M = {n: sym.zeros(tree.nodes[n].dim, tree.nodes[n].dim) for n in nodes}
+    for name, (pk, Mk) in terms.items():
+        on = tree.leaves[name].node
+        p[on] += pk
+        M[on] += Mk
+    for node in reversed(tree.task_nodes()):
+        if node.name in J_edge:
+            Je = J_edge[node.name]
+            p[node.parent_name] += Je.T @ p[node.name]
+            M[node.parent_name] += Je.T @ M[node.name] @ Je
+    return p, M
+
+
 def has_learned(tree: Tree) -> bool:
     return any(leaf.learnable for leaf in tree.leaves.values())
 
@@ -127,16 +151,7 @@ def build_graph(tree: Tree, fixed_only: bool = False) -> Graph:
     z, J_edge = forward(tree, q, P)
     terms = {name: leaf.evaluate(z[leaf.node], P) for name, leaf in tree.leaves.items()
              if not (fixed_only and leaf.learnable)}
-    p = {n: sym.zeros(node.dim) for n, node in tree.nodes.items()}
-    M = {n: sym.zeros(node.dim, node.dim) for n, node in tree.nodes.items()}
-    for name, (pk, Mk, _) in terms.items():
-        on = tree.leaves[name].node
-        p[on] += pk
-        M[on] += Mk
-    for node in reversed(tree.task_nodes()):
-        Je = J_edge[node.name]
-        p[node.parent_name] += Je.T @ p[node.name]
-        M[node.parent_name] += Je.T @ M[node.name] @ Je
+    p, M = pull_back(tree, {k: t[:2] for k, t in terms.items()}, J_edge, tree.nodes, sym)
     M_r, p_r = M["root"], p["root"]
     if sym is ca.SX:
         qd = cholesky_solve(M_r + tree.regularization * ca.SX.eye(tree.robot.dof), p_r)
