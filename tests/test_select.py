@@ -23,20 +23,25 @@ leaves:
 STARTS = 0.5 * np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
 
 
-def test_the_ranking_is_success_then_time_to_the_goal(monkeypatch):
+def test_the_ranking_is_success_then_the_fit_then_time_to_the_goal(monkeypatch):
     """Three candidates that differ only in how fast they approach: one never gets within
-    the tolerance by the horizon (gain 0.05 /s: 64 s), two do (gains 1 and 3 /s); the
-    fastest is chosen, whatever the order, and each is scored on its own rollouts."""
+    the tolerance by the horizon (gain 0.05 /s: 64 s), two do (gains 1 and 3 /s). The one
+    that fails loses whatever its validation loss; between the two that succeed, the lower
+    validation loss wins, and at equal loss the faster; each is scored on its own
+    rollouts, in the order given."""
     policies = {e: tree_from_text(ATTRACTOR.format(gain=g)).compile()
                 for e, g in ((10, 0.05), (20, 1.0), (30, 3.0))}
     monkeypatch.setattr(select, "_policy", lambda tree, w: policies[w.epoch])
     tree = tree_from_text(ATTRACTOR.format(gain=1.0))
     for order in ((10, 20, 30), (30, 10, 20)):
         candidates = [Weights({}, "", "end_to_end", {}, epoch=e) for e in order]
-        history = [(e, 0.0, 1.0 / e) for e in order]
+        history = [(10, 0.0, 0.01), (20, 0.0, 0.05), (30, 0.0, 0.1)]  # 10 fits best
         chosen, scored = select.select_by_rollout(tree, candidates, STARTS, 6.0, 0.01, 0.02,
                                                   history=history)
-        assert chosen.epoch == 30
+        assert chosen.epoch == 20  # succeeds, and fits better than 30
+        tied = [(e, 0.0, 0.05) for e in order]
+        assert select.select_by_rollout(tree, candidates, STARTS, 6.0, 0.01, 0.02,
+                                        history=tied)[0].epoch == 30  # the faster
         by = {c.epoch: c for c in scored}
         assert [c.epoch for c in scored] == list(order)
         assert by[10].reached == 0.0 and by[10].time_to_goal == np.inf
@@ -46,7 +51,7 @@ def test_the_ranking_is_success_then_time_to_the_goal(monkeypatch):
             first = np.argmax(np.linalg.norm(traj[::10], axis=2) < 0.02, axis=0) * 0.1
             assert abs(by[e].time_to_goal - np.median(first)) < 1e-9
         assert by[30].time_to_goal < by[20].time_to_goal / 2
-        assert by[20].validation == 1.0 / 20
+        assert by[20].validation == 0.05
 
 
 # the tree of test_learn_train's metric-penalty test, smaller and shorter
@@ -79,8 +84,8 @@ def test_train_selects_on_rollouts_and_says_which(runner, tmp_path):
     assert [int(r["epoch"]) for r in rows[1:]] == [10, 20, 30]
     chosen = [r for r in rows if r["chosen"] == "1"]
     assert len(chosen) >= 1  # the best-validation epoch may also be a snapshot's
-    key = lambda r: (-float(r["success"]), -float(r["reached"]), float(r["time_to_goal"]),  # noqa: E731
-                     float(r["validation"]))
+    key = lambda r: (-float(r["success"]), -float(r["reached"]), float(r["validation"]),  # noqa: E731
+                     float(r["time_to_goal"]))
     assert key(chosen[0]) == min(key(r) for r in rows)
     written = load_weights(tmp_path / "out" / "weights.safetensors")
     assert written.epoch == int(chosen[0]["epoch"])

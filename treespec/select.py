@@ -7,8 +7,11 @@ each candidate (the best-validation weights and the run's snapshots,
 ``TrainConfig.snapshot_every``) is compiled and rolled out from held-out starts;
 the chosen one has, in this order, the most successes (every goal within the
 tolerance at the horizon, no collision, inside the limits), the most starts that
-reach the goals, the shortest median time to the goals, and the lowest validation
-loss.
+reach the goals, the lowest validation loss and the shortest median time to the
+goals. The fit decides among candidates that do equally well from the starts: with
+the time to the goals before it, differences of one 0.1 s check chose earlier,
+less fitted snapshots (the task benchmark: position error 0.028 against 0.024 m,
+the same successes and times).
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ class Candidate:
     time_to_goal: float  # s, median over the starts (inf: half of them never get there)
 
     def key(self) -> tuple:
-        return (-self.success, -self.reached, self.time_to_goal, self.validation)
+        return (-self.success, -self.reached, self.validation, self.time_to_goal)
 
 
 def _policy(tree, weights):
