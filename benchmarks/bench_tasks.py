@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from _report import write_block
 
+from treespec.select import trained_policy
 from treespec.tasks import HORIZON, TOLERANCE, novel_starts
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -40,17 +41,11 @@ NOVEL = 10
 SELECT = 5  # held-out starts of the selection on rollouts
 
 
-def trained_policy(tree, weights, mode: str):
-    from treespec.learn.joint_space import load_joint_space
-
-    return load_joint_space(weights) if mode == "joint_space" else tree.compile(weights=weights)
-
-
 def evaluate_run(tree, demos, policy, starts, checker) -> dict:
     """``policy`` against the task ``tree``'s demonstrations and from the novel starts;
     success is judged on the task's goals (every goal of ``tree``, the learned leaves'
     included, whatever the policy has)."""
-    from treespec.metrics import first_within, judge, score_demonstrations
+    from treespec.metrics import judge_until, score_demonstrations
     from treespec.rollout import rollout
 
     kinematics = tree.compile(native=False)
@@ -58,8 +53,7 @@ def evaluate_run(tree, demos, policy, starts, checker) -> dict:
     # one rollout to twice the horizon: success is judged at the horizon, and off the
     # demonstrations a policy may approach slowly: when does it get there, if by 2x
     traj = rollout(policy, starts, 2 * DURATION, DT, "rk4")
-    outcomes = judge(kinematics, tree, traj[:int(round(DURATION / DT)) + 1], TOLERANCE, checker)
-    times = first_within(kinematics, tree, traj, DT, TOLERANCE)
+    outcomes, times = judge_until(kinematics, tree, traj, DT, DURATION, TOLERANCE, checker)
     return {"reached_2x": float(np.mean(np.isfinite(times))),
             "time_to_goal": float(np.median(times)),
             "position_error": float(np.mean([s.position_error for s in scores])),
@@ -114,8 +108,8 @@ def train_run(tree, data, mode: str, seed: int, epochs: int, held_out, checker, 
     """One training run in ``tmp``, its weights chosen on rollouts from ``held_out``
     (None: the best-validation weights): (weights file, timing and epochs)."""
     from treespec.learn.train import TrainConfig, train
-    from treespec.select import select_by_rollout
-    from treespec.weights import load_weights, save_weights
+    from treespec.select import run_candidates, select_by_rollout
+    from treespec.weights import save_weights
 
     config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs, seed=seed,
                                    progress=progress,
@@ -127,8 +121,8 @@ def train_run(tree, data, mode: str, seed: int, epochs: int, held_out, checker, 
     if held_out is None:
         return result.weights, info
     t0 = time.perf_counter()
-    chosen, _ = select_by_rollout(tree, [load_weights(result.weights), *result.snapshots],
-                                  held_out, DURATION, DT, TOLERANCE, checker, result.history)
+    chosen, _ = select_by_rollout(tree, run_candidates(result), held_out, DURATION, DT,
+                                  TOLERANCE, checker, result.history)
     info.update(selected_epoch=chosen.epoch, select_seconds=time.perf_counter() - t0)
     return save_weights(tmp / "selected.safetensors", chosen), info
 

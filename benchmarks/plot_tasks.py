@@ -34,6 +34,7 @@ def main() -> None:
     from treespec.plots import draw_paths
     from treespec.rollout import rollout
     from treespec.scene import CollisionChecker
+    from treespec.select import trained_policy
     from treespec.tree import hand_designed
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -62,7 +63,7 @@ def main() -> None:
                 else:
                     weights, _ = bench.train_run(tree, data, mode, 0, args.epochs, held_out,
                                                  checker, Path(tmp))
-                    policy = bench.trained_policy(tree, weights, mode)
+                    policy = trained_policy(tree, weights, mode)
                 traj = rollout(policy, starts, bench.DURATION, bench.DT, "rk4")
             outcomes = judge(kinematics, tree, traj, bench.TOLERANCE, checker)
             P, _ = frame_poses(tree.robot, "panda_hand", traj)

@@ -236,13 +236,13 @@ def _select(tree, result, starts, duration: float, tolerance: float, out: Path) 
     import csv
 
     from .scene import CollisionChecker
-    from .select import select_by_rollout
-    from .weights import load_weights, save_weights
+    from .select import run_candidates, select_by_rollout
+    from .weights import save_weights
 
-    best = load_weights(result.weights)
+    candidates = run_candidates(result)
     checker = CollisionChecker.from_tree(tree) if tree.scene else None
-    chosen, scored = select_by_rollout(tree, [best, *result.snapshots], starts, duration,
-                                       0.02, tolerance, checker, result.history)
+    chosen, scored = select_by_rollout(tree, candidates, starts, duration, 0.02, tolerance,
+                                       checker, result.history)
     with open(out / "selection.csv", "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["epoch", "validation", "success", "reached", "time_to_goal", "chosen"])
@@ -250,7 +250,7 @@ def _select(tree, result, starts, duration: float, tolerance: float, out: Path) 
             w.writerow([c.epoch, f"{c.validation:.6g}", c.success, c.reached,
                         c.time_to_goal, int(c.epoch == chosen.epoch)])
     first, pick = scored[0], next(c for c in scored if c.epoch == chosen.epoch)
-    if chosen is not best:
+    if chosen is not candidates[0]:  # not the best-validation weights
         save_weights(result.weights, chosen)
     click.echo(f"selected epoch {pick.epoch} on rollouts from {len(starts)} starts: success "
                f"{pick.success:.2f}, reached {pick.reached:.2f}, median time to the goals "

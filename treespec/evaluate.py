@@ -116,15 +116,16 @@ def explain_rollout(tree, policy, traj: np.ndarray, dt: float, params: dict, out
 
     steps = np.arange(0, traj.shape[0], stride)
     names = list(tree.leaves)
-    goals = list(goal_errors(policy, tree, traj[0], **params))
     share = np.zeros((len(steps), len(names)))
-    dist = np.zeros((len(steps), len(goals)))
+    errors = []
     for i, s in enumerate(steps):
         q = traj[s]
         total = float(np.trace(policy.terms(q, **params)[0]))
         for j, k in enumerate(names):
             share[i, j] = float(np.trace(policy.leaf(k, q, **params)[1])) / max(total, 1e-300)
-        dist[i] = list(goal_errors(policy, tree, q, **params).values())
+        errors.append(goal_errors(policy, tree, q, **params))
+    goals = list(errors[0])
+    dist = np.array([[e[k] for k in goals] for e in errors]).reshape(len(steps), len(goals))
     t = steps * dt
     header = ["t", *(f"share_{k}" for k in names), *(f"distance_{k}" for k in goals)]
     table = np.column_stack([t, share, dist])

@@ -139,6 +139,16 @@ def judge(tasks, tree, traj: np.ndarray, tolerance: float, checker=None,
     return outcomes
 
 
+def judge_until(tasks, tree, traj: np.ndarray, dt: float, horizon: float, tolerance: float,
+                checker=None, **params) -> tuple[list[Outcome], np.ndarray]:
+    """For rollouts ``traj`` (T, N, dof) at step ``dt`` that may run past ``horizon``: each
+    one's outcome at the horizon (:func:`judge`) and its first time within the tolerance
+    over the whole of it (:func:`first_within`)."""
+    steps = int(round(horizon / dt))
+    return (judge(tasks, tree, traj[:steps + 1], tolerance, checker, **params),
+            first_within(tasks, tree, traj, dt, tolerance, **params))
+
+
 def time_to_goal(policy, tree, starts: np.ndarray, duration: float, dt: float,
                  tolerance: float, tasks=None, every: int = 10, **params) -> np.ndarray:
     """Per start, the first time (s) at which every goal is within ``tolerance``, checked

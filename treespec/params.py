@@ -192,10 +192,11 @@ def resolve_goal(raw, params: Params, smap: SourceMap, path: PathKey, size: int)
     if p.size != POSE_SIZE:
         issues.append(smap.issue(("parameters", name), f"'{name}' is a goal pose: 7 numbers "
                                  f"[x, y, z, qw, qx, qy, qz], found {p.size}"))
-    elif abs(float(np.linalg.norm(p.default[3:7])) - 1.0) > UNIT_TOLERANCE:
-        issues.append(smap.issue(("parameters", name), f"'{name}' is a goal pose whose "
-                                 f"quaternion {p.default[3:7].tolist()} is not of unit length "
-                                 f"(|q| = {np.linalg.norm(p.default[3:7]):.6g})"))
+    else:
+        try:
+            check_pose(name, p.default)
+        except ValueError as exc:
+            issues.append(smap.issue(("parameters", name), str(exc)))
     if size != 3:
         issues.append(smap.issue(path, f"a goal in a pose is a 3-D point or direction; this "
                                  f"leaf's node has dimension {size}"))

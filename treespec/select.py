@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .metrics import first_within, judge
+from .metrics import judge_until
 from .policy import compile_policy
 from .rollout import rollout
 
@@ -41,16 +41,29 @@ class Candidate:
         return (-self.success, -self.reached, self.validation, self.time_to_goal)
 
 
+def trained_policy(tree, path: str | Path, mode: str):
+    """The policy of a weights file that training in ``mode`` wrote: the joint-space MLP's
+    numpy policy, or ``tree`` compiled with the learned leaves' weights."""
+    from .learn.joint_space import load_joint_space
+
+    return load_joint_space(path) if mode == "joint_space" else compile_policy(tree, path)
+
+
 def _policy(tree, weights):
     """The compiled policy of ``weights`` (a Weights object), through a temporary file."""
-    from .learn.joint_space import load_joint_space
     from .weights import save_weights
 
     with tempfile.TemporaryDirectory() as tmp:
-        path = save_weights(Path(tmp) / "candidate.safetensors", weights)
-        if weights.mode == "joint_space":
-            return load_joint_space(path)
-        return compile_policy(tree, weights=path)
+        return trained_policy(tree, save_weights(Path(tmp) / "candidate.safetensors", weights),
+                              weights.mode)
+
+
+def run_candidates(result) -> list:
+    """A training run's candidates (a TrainResult's): its best-validation weights first,
+    then its snapshots (``TrainConfig.snapshot_every``)."""
+    from .weights import load_weights
+
+    return [load_weights(result.weights), *result.snapshots]
 
 
 def select_by_rollout(tree, candidates: list, starts: np.ndarray, duration: float, dt: float,
@@ -60,12 +73,10 @@ def select_by_rollout(tree, candidates: list, starts: np.ndarray, duration: floa
     (epoch, train, validation) rows, for the validation loss of each."""
     validation = {int(e): float(v) for e, _, v in history or []}
     tasks = compile_policy(tree, native=False)  # the goals' task maps (joint_space has none)
-    steps = int(round(duration / dt))
     scored = []
     for w in candidates:
         traj = rollout(_policy(tree, w), np.atleast_2d(starts), duration, dt, "rk4")
-        outcomes = judge(tasks, tree, traj[:steps + 1], tolerance, checker)
-        times = first_within(tasks, tree, traj, dt, tolerance)
+        outcomes, times = judge_until(tasks, tree, traj, dt, duration, tolerance, checker)
         scored.append(Candidate(int(w.epoch), validation.get(int(w.epoch), float("inf")),
                                 float(np.mean([o.success for o in outcomes])),
                                 float(np.mean([o.reached for o in outcomes])),
