@@ -19,6 +19,13 @@ settings.register_profile("treespec", derandomize=True, print_blob=True)
 settings.load_profile("treespec")
 
 ROOT = Path(__file__).resolve().parents[1]
+# the Panda's seven arm joints, the fingers locked open: the robot section of the test specs
+PANDA_ROBOT = """robot:
+  urdf: panda
+  joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
+           panda_joint7]
+  locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
+"""
 EXAMPLES = sorted((ROOT / "examples").glob("*.yaml"))
 
 

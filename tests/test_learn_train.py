@@ -9,7 +9,7 @@ import textwrap
 import numpy as np
 import pytest
 import torch
-from conftest import ROOT, tree_from_text
+from conftest import PANDA_ROBOT, ROOT, tree_from_text
 
 from treespec import TreespecError, load
 from treespec.errors import WeightsError
@@ -36,12 +36,7 @@ train: {epochs: 150, lr: 5.0e-3, batch_size: 64, patience: 200}
 PANDA = """
 treespec: 1
 name: panda_learn
-robot:
-  urdf: panda
-  joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
-           panda_joint7]
-  locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
-parameters: {target: [0.45, 0.4, 0.3]}
+""" + PANDA_ROBOT + """parameters: {target: [0.45, 0.4, 0.3]}
 nodes:
   hand: {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
 leaves:

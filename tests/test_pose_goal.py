@@ -6,18 +6,13 @@ import shutil
 
 import numpy as np
 import pytest
-from conftest import assert_located, tree_from_text, validate_edited
+from conftest import PANDA_ROBOT, assert_located, tree_from_text, validate_edited
 from scipy.spatial.transform import Rotation
 
 SPEC = """
 treespec: 1
 name: pose
-robot:
-  urdf: panda
-  joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
-           panda_joint7]
-  locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
-parameters:
+""" + PANDA_ROBOT + """parameters:
   goal: [0.5, 0.2, 0.3, 0.0, 1.0, 0.0, 0.0]
 nodes:
   hand: {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
