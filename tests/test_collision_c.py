@@ -9,6 +9,8 @@ import pytest
 from conftest import EXAMPLES, tree_from_text
 
 from treespec import load
+from treespec.blocks import deploy_functions
+from treespec.collision_c import fast_collisions
 
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
                               reason="no C compiler")
@@ -36,11 +38,13 @@ def random_scene(tree, rng, n: int):
 @needs_cc
 def test_the_c_of_a_collision_leaf_matches_its_casadi_graph(policies, rng):
     tree, fast, reference = policies
-    assert fast.backend == "c" and fast.fast is not None
+    assert fast.backend == "c" and fast.deployed_c().native
     Q, params = random_scene(tree, rng, 120)
     group = tree.groups["keep_out"]
     active = inside = 0
-    c_potential = fast.fast[0]["c_potential"]
+    # the kernels' potential, through CasADi's virtual machine calling their C
+    c_potential = deploy_functions(tree, collision_functions=fast_collisions(tree)[0]
+                                   )["c_potential"]
     for q, par in zip(Q, params, strict=True):
         want = reference(q, **par)
         got = fast(q, **par)
@@ -82,8 +86,9 @@ def test_a_failed_collision_build_falls_back_with_a_warning(monkeypatch, tmp_pat
     monkeypatch.setenv("TREESPEC_CACHE", str(tmp_path))
     monkeypatch.setenv("CC", "false")
     tree = load(SPEC)
-    with pytest.warns(TreespecWarning, match="generic code"):
+    with pytest.warns(TreespecWarning, match="virtual machine"):
         policy = tree.compile()
+    assert policy.backend == "casadi" and "'false' failed" in policy.native_message
     q = REST
     assert np.isfinite(policy(q)).all()
 

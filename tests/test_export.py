@@ -3,16 +3,21 @@
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import subprocess
+import sys
 
 import numpy as np
 import pytest
 from conftest import EXAMPLES, ROOT
 
 from treespec import load
+from treespec.blocks import deploy_functions
 from treespec.cli import cli
 from treespec.codegen import STRICT_FLAGS
+from treespec.collision_c import fast_collisions
+from treespec.learned_c import fast_leaves
 
 CC = shutil.which("cc") or shutil.which("gcc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler")
@@ -69,7 +74,8 @@ def test_export_builds_strictly_and_matches_python(exported, rng):
     Q = rng.uniform(tree.robot.lower + 0.05, tree.robot.upper - 0.05, size=(1000, tree.robot.dof))
     # the same graph evaluated by CasADi's virtual machine (calling the same hand-written C
     # for learned and collision leaves), and the single SX graph of the tree
-    deployed = policy.fast[0] if policy.fast else policy.functions
+    deployed = deploy_functions(tree, leaf_functions=fast_leaves(tree)[0],
+                                collision_functions=fast_collisions(tree)[0])
     expected = np.asarray(deployed["c_policy"].map(len(Q))(Q.T, P)).T
     reference = policy.batch(Q)
     worst = 0.0
@@ -259,3 +265,29 @@ def test_the_export_of_a_saved_policy_is_the_export_of_its_spec(tmp_path):
         assert (tmp_path / "fresh" / name).read_bytes() == \
             (tmp_path / "loaded" / name).read_bytes(), name
     assert str(tmp_path) not in (tmp_path / "fresh" / "manifest.json").read_text()
+
+
+def test_the_export_is_the_same_without_a_compiler(tmp_path):
+    """``treespec compile --target c`` in a process that finds no compiler (PATH holds
+    nothing, CC unset) writes the files this process writes with one: the export is
+    text generation; a learned and a collision leaf are their hand-written C either way."""
+    spec = ROOT / "tasks" / "placing2.yaml"
+    here = load(spec).compile()  # with a compiler: the native library is built first
+    result = here.export_c(tmp_path / "with", build=CC is not None)
+    assert CC is None or result.built
+    env = {k: v for k, v in os.environ.items() if k not in ("CC", "PATH")}
+    env.update(PATH=str(tmp_path / "empty"), TREESPEC_CACHE=str(tmp_path / "cache"))
+    proc = subprocess.run([sys.executable, "-c", "from treespec.cli import cli; cli()",
+                           "compile", str(spec), "-o", str(tmp_path / "without"),
+                           "--target", "c"], env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "no C compiler found" in proc.stdout
+    names = sorted(p.name for p in (tmp_path / "with").iterdir())
+    assert names == sorted(p.name for p in (tmp_path / "without").iterdir())
+    for name in names:
+        assert (tmp_path / "with" / name).read_bytes() == \
+            (tmp_path / "without" / name).read_bytes(), name
+    source = (tmp_path / "without" / "placing2.c").read_text()
+    for leaf in ("leaf_learned_hand", "leaf_learned_left", "collision_keep_out"):
+        assert f"  return placing2_{leaf}(arg, res, iw, w, mem);" in source, leaf
+    assert not (tmp_path / "cache").exists()  # nothing was built

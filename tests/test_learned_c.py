@@ -53,7 +53,7 @@ def test_c_leaves_equal_mx_leaves():
                 got, want = np.asarray(got), np.asarray(want)
                 assert np.abs(got - want).max() <= 1e-12 * max(1.0, np.abs(want).max())
     policy = tree.compile(native=True)
-    assert policy.fast is not None
+    assert policy.deployed_c().native and policy.backend == "c"
     Q = rng.normal(size=(30, 6))
     mx = np.asarray(policy.functions["c_policy"].map(30)(Q.T, P)).T
     # through the resolve (a Cholesky of the summed metrics) the leaves' 1e-12 differences

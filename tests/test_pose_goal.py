@@ -53,7 +53,7 @@ def test_python_native_and_exported_c_agree_as_the_pose_moves(rng, tmp_path):
 
     tree = tree_from_text(SPEC)
     reference, native = tree.compile(native=False), tree.compile()
-    assert native.backend == "c" and native.fast is not None  # the learned leaf's own C
+    assert native.backend == "c" and native.deployed_c().native  # the learned leaf's own C
     native.export_c(tmp_path)
     c = Exported(build_shared(tmp_path, "pose"), "pose", 7)
     moved = []

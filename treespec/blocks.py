@@ -26,6 +26,7 @@ from typing import Any
 
 import casadi as ca
 
+from .collision_c import link_frames
 from .compile import (
     SX_OPTS,
     Graph,
@@ -123,8 +124,6 @@ def deploy_functions(tree: Tree, size: int = LEAVES_PER_BLOCK,
     frames of its links, which the kinematics function adds to its outputs
     (collision_c.py).
     """
-    from .collision_c import link_frames
-
     kernels = collision_functions or {}
     groups = partition(tree, size, skip=kernels)
     anchors = sorted({a for g in groups for k in g

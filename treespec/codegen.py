@@ -3,8 +3,9 @@
 ``export_c`` writes, into one directory:
 
 - ``<name>.c``: CasADi's generated code for the policy and the potential
-  (SX, so kinematics and hand-designed leaves unroll into straight-line code)
-  followed by treespec's entry points;
+  (SX, so kinematics and hand-designed leaves unroll into straight-line code),
+  the hand-written C of the learned and collision leaves it calls, and
+  treespec's entry points;
 - ``<name>.h``: the interface, documenting the layout of every input and
   output (joint order, each parameter's offset, size and default, buffer
   sizes) in comments and macros;
@@ -15,6 +16,11 @@
 The entry points allocate nothing, keep all scratch memory in the caller's
 ``<name>_workspace`` and touch no global mutable state, so they are
 re-entrant. Every exported symbol starts with ``<name>_``.
+
+Writing the files is text generation only, the same on every machine and for a
+policy compiled from its spec or loaded from a saved one: nothing is compiled
+or loaded (:func:`deployed_c`). Test-building them is a separate step that
+:func:`export_c` reports.
 """
 
 from __future__ import annotations
@@ -28,7 +34,10 @@ from pathlib import Path
 
 import casadi as ca
 
+from .blocks import deploy_functions
+from .collision_c import kernel_source, links
 from .errors import ExportError
+from .learned_c import leaf_source, supported
 from .native import FAST_MATH_GUARD, compiler_command, find_compiler
 
 STRICT_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic")
@@ -52,22 +61,81 @@ def _double_list(values) -> str:
     return ", ".join(repr(float(v)) for v in values) or "0.0"
 
 
-def _casadi_source(name: str, functions: dict[str, ca.Function], extra: str = ""
-                   ) -> tuple[str, dict]:
-    """CasADi's C for ``<name>_casadi_policy`` and ``_potential`` (blocks.py), and sizes.
+def _stand_in(prefix: str, inputs: list[int], outputs: list[tuple[int, int]]) -> ca.Function:
+    """An SX Function with the signature of the hand-written C function ``prefix``.
 
-    ``extra`` is the hand-written C of the learned leaves those functions call.
+    CasADi generates it as a static function whose body :func:`_link` replaces by a
+    call to ``prefix``; so the deployed graph is pure text, with no library to load.
     """
+    args = [ca.SX.sym(f"i{k}", n) for k, n in enumerate(inputs)]
+    return ca.Function(prefix, args, [ca.SX.zeros(r, c) for r, c in outputs])
+
+
+def hand_written(tree) -> tuple[dict[str, ca.Function], dict[str, ca.Function], str]:
+    """Stand-ins for the learned and collision leaves that run as hand-written C, and that C."""
+    n_par, dof = tree.params.size, tree.robot.dof
+    leaves, kernels, sources = {}, {}, []
+    for name, leaf in tree.leaves.items():
+        if supported(leaf):
+            prefix = f"{tree.name}_leaf_{name}"
+            leaves[name] = _stand_in(prefix, [leaf.dim, n_par],
+                                     [(leaf.dim, 1), (leaf.dim, leaf.dim), (1, 1)])
+            sources.append(leaf_source(prefix, leaf, n_par))
+    for name in tree.groups:
+        prefix = f"{tree.name}_collision_{name}"
+        frames = (12 + 6 * dof) * len(links(tree.leaves[name]))
+        kernels[name] = _stand_in(prefix, [frames, n_par], [(dof, 1), (dof, dof), (1, 1)])
+        sources.append(kernel_source(prefix, tree, tree.leaves[name]))
+    return leaves, kernels, "".join(sources)
+
+
+_SIGNATURE = "(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)"
+
+
+def _link(src: str, prefix: str) -> str:
+    """Make the generated stand-in of ``prefix`` call the hand-written ``prefix``."""
+    pattern = re.compile(r"^(/\* " + re.escape(prefix) + r":\([^\n]*\*/\n)(static int \w+" +
+                         re.escape(_SIGNATURE) + r" \{\n).*?^\}\n", re.M | re.S)
+    found = pattern.findall(src)
+    if len(found) != 1:
+        raise ExportError(f"internal error: CasADi's code for {prefix} was not recognised "
+                          f"({len(found)} matches); please report it")
+    return pattern.sub(lambda m: f"int {prefix}{_SIGNATURE};\n{m.group(1)}{m.group(2)}"
+                                 f"  return {prefix}(arg, res, iw, w, mem);\n}}\n", src)
+
+
+@dataclass(frozen=True)
+class DeployedC:
+    """The deployed policy as C: ``<name>_casadi_policy`` (q, params) -> qd and
+    ``<name>_casadi_potential`` (q, params) -> Phi (CasADi's ABI), each calling the
+    hand-written C of the learned and collision leaves; ``sizes`` the largest
+    workspace either needs (arg, res, iw, w); ``native`` whether hand-written loops
+    are in it (they vectorise at ``-O3 -march=native``)."""
+
+    name: str
+    text: str
+    sizes: dict[str, int]
+    native: bool
+
+
+def deployed_c(tree) -> DeployedC:
+    """The C of ``tree``'s deployed policy: text generation only, the same on every
+    machine (nothing is compiled or loaded)."""
+    leaves, kernels, extra = hand_written(tree)
+    functions = deploy_functions(tree, leaf_functions=leaves, collision_functions=kernels)
     deployed = [functions["c_policy"], functions["c_potential"]]
     sizes = {k: max(getattr(f, f"sz_{k}")() for f in deployed) for k in ("arg", "res", "iw", "w")}
     with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "with_export": False,
-                                            "casadi_real": "double",
-                                            "casadi_int": "long long int"})
+        cg = ca.CodeGenerator(f"{tree.name}.c", {"with_header": False, "with_export": False,
+                                                 "casadi_real": "double",
+                                                 "casadi_int": "long long int"})
         for f in deployed:
             cg.add(f)
         src = Path(cg.generate(tmp + "/")).read_text()
-    return FAST_MATH_GUARD + _mark_parameters_used(src) + extra, sizes
+    for prefix in [f.name() for f in (*leaves.values(), *kernels.values())]:
+        src = _link(src, prefix)
+    text = FAST_MATH_GUARD + _mark_parameters_used(src) + extra
+    return DeployedC(tree.name, text, sizes, bool(extra))
 
 
 _DEFINITION = re.compile(r"^(?:static )?[A-Za-z_][\w \*]*\b\w+\(([^()]*)\)\s*\{\s*$")
@@ -138,11 +206,11 @@ def _fill(template: str, values: dict[str, str]) -> str:
 
 
 def generate_c(policy) -> dict[str, str]:
-    """File name -> text of the whole export (nothing is written)."""
+    """File name -> text of the whole export (nothing is written or compiled)."""
     name = policy.name
-    functions, extra = policy.fast if policy.fast else (policy.functions, "")
-    src, sizes = _casadi_source(name, functions, extra)
-    values = _header_layout(name, policy, sizes)
+    deployed = policy.deployed_c()
+    src = deployed.text
+    values = _header_layout(name, policy, deployed.sizes)
     manifest = dict(policy.manifest, c={
         "header": f"{name}.h", "source": f"{name}.c",
         "policy": f"int {name}_policy(const double *q, const double *params, double *qdot, "

@@ -3,8 +3,8 @@
 A collision leaf's SX code is straight-line code for every (sphere, object)
 pair, and all of it runs at every call: its C grows with the pairs and gcc's
 time faster. The deployed policy instead calls one C function per collision
-leaf (``templates/collision.c.in``, CasADi's external-function ABI, as the
-learned leaves' C in :mod:`treespec.learned_c`):
+leaf (``templates/collision.c.in``, CasADi's external-function ABI, linked
+into the deployed C as the learned leaves' C in :mod:`treespec.learned_c` is):
 
     (frames of the leaf's links, params) -> (p_r, M_r, Phi)
 
@@ -116,7 +116,8 @@ def kernel_source(prefix: str, tree, leaf) -> str:
 
 
 def fast_collisions(tree) -> tuple[dict[str, ca.Function], str]:
-    """External Functions for every collision leaf, and their C source.
+    """External Functions (built) for every collision leaf, and their C source: the
+    hand-written C evaluated by CasADi's virtual machine, for checking it.
 
     Raises :class:`~treespec.errors.NativeBuildError` when they cannot be built.
     """

@@ -6,9 +6,10 @@ same leaf, (z, params) -> (p, M, Phi) exactly as :mod:`treespec.leaves.learned`
 defines it, as plain C99 loops: the weights are ``static const`` tables, each
 layer's sin and cos come from one vectorisable kernel on the shared argument
 (``templates/sincos.c.in``), and all scratch memory is on the stack (about
-``8 D + 4 n^2`` doubles). The C is compiled once into a shared library so that
-``casadi.external`` can wrap it; CasADi's code generator then emits calls to
-it, and the export appends this source to the policy's C file.
+``8 D + 4 n^2`` doubles). The deployed policy calls it through a stand-in
+(:func:`treespec.codegen.deployed_c`), so its C is text on every machine;
+:func:`fast_leaves` builds it into CasADi external Functions, which the tests
+compare with the leaf's MX code.
 """
 
 from __future__ import annotations
@@ -128,7 +129,8 @@ def build_external(prefix: str, source: str) -> ca.Function:
 
 
 def fast_leaves(tree) -> tuple[dict[str, ca.Function], str]:
-    """External Functions for every supported learned leaf, and their C source."""
+    """External Functions (built) for every supported learned leaf, and their C source:
+    the hand-written C evaluated by CasADi's virtual machine, for checking it."""
     functions, sources = {}, []
     for name, leaf in tree.leaves.items():
         if not supported(leaf):

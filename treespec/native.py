@@ -1,7 +1,7 @@
 """A compiled-C fast path for calling a policy from Python, and the one C build helper.
 
-The policy's SX Function is generated as C (CasADi's code generator), wrapped
-in two small entry points (one state; a loop over many states) and built into
+The deployed policy's C (the text the export writes, :func:`treespec.codegen.deployed_c`),
+wrapped in two small entry points (one state; a loop over many states), is built into
 a shared library with the system C compiler, cached by the source's hash (and
 the CPU, for ``-march=native``). Python calls it through ctypes, which costs a
 few microseconds per call instead of the ~25 us of CasADi's virtual machine.
@@ -27,7 +27,6 @@ import threading
 from functools import cache
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from .errors import NativeBuildError
@@ -179,26 +178,13 @@ def compile_shared(name: str, source: str, flags: tuple[str, ...]) -> Path:
     return lib
 
 
-def generate_source(f: ca.Function, extra_source: str = "") -> str:
-    """C source of ``f`` plus the ``<name>_one`` / ``<name>_many`` entry points.
-
-    ``extra_source`` defines external functions that ``f`` calls (learned leaves).
-    """
-    with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False, "casadi_real": "double",
-                                                "casadi_int": "long long"})
-        cg.add(f)
-        path = cg.generate(tmp + os.sep)
-        src = Path(path).read_text()
-    return FAST_MATH_GUARD + src + extra_source + WRAPPER.format(
-        fname=f.name(), sz_arg=f.sz_arg(), sz_res=f.sz_res(), sz_iw=f.sz_iw(), sz_w=f.sz_w(),
-        nq=f.numel_in(0), npar=f.numel_in(1), nout=f.numel_out(0))
-
-
-def build_library(f: ca.Function, flags: tuple[str, ...] = ("-O2",),
-                  extra_source: str = "") -> Path:
-    """Build (or reuse from the cache) the shared library of ``f``."""
-    return compile_shared(f.name(), generate_source(f, extra_source), flags)
+def with_entry_points(source: str, fname: str, sizes: dict[str, int], nq: int, npar: int,
+                      nout: int) -> str:
+    """``source`` (which defines ``fname`` with CasADi's ABI and workspace ``sizes``)
+    plus the ``<fname>_one`` / ``<fname>_many`` entry points."""
+    return source + WRAPPER.format(fname=fname, sz_arg=sizes["arg"], sz_res=sizes["res"],
+                                   sz_iw=sizes["iw"], sz_w=sizes["w"], nq=nq, npar=npar,
+                                   nout=nout)
 
 
 class _Buffers:

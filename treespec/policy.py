@@ -17,13 +17,10 @@ import casadi as ca
 import numpy as np
 
 from ._version import __version__
-from .blocks import compile_functions, deploy_functions
-from .codegen import export_c
-from .collision_c import fast_collisions
+from .blocks import compile_functions
+from .codegen import DeployedC, deployed_c, export_c
 from .errors import NativeBuildError, NonFiniteError, TreespecError, TreespecWarning, did_you_mean
-from .learned_c import fast_leaves
-from .native import NativeFunction, build_library
-from .params import Params
+from .native import NativeFunction, compile_shared, with_entry_points
 from .saved import cross_check, read_saved, save_policy
 from .spec import load_spec
 from .tree import Tree, build_tree
@@ -45,17 +42,16 @@ class Policy:
     A policy may be called from several threads at once.
     """
 
-    def __init__(self, name: str, joint_names: list[str], params: Params,
-                 functions: Mapping[str, ca.Function], manifest: dict, native: bool = True,
-                 tree=None):
-        self.name, self.joint_names, self.params = name, list(joint_names), params
+    def __init__(self, tree: Tree, functions: Mapping[str, ca.Function], manifest: dict,
+                 native: bool = True):
+        self.name, self.joint_names, self.params = tree.name, list(tree.robot.joint_names), \
+            tree.params
         self.functions = functions
         self.manifest = manifest
         self.dof = len(self.joint_names)
         self._qshape = (self.dof,)
-        self._tree = tree  # kept for the learned leaves' C (``fast``), built when first needed
-        self._fast: tuple[dict[str, ca.Function], str] | None = None
-        self._fast_built = False
+        self._tree = tree  # the deployed C is generated from it when first needed
+        self._deployed: DeployedC | None = None
         self.native_message: str | None = None
         self._native = self._build_native() if native else None
         self._maps: dict[int, ca.Function] = {}
@@ -63,46 +59,30 @@ class Policy:
     # ------------------------------------------------------------ building
     @classmethod
     def from_tree(cls, tree, native: bool = True) -> Policy:
-        return cls(tree.name, tree.robot.joint_names, tree.params, compile_functions(tree),
-                   build_manifest(tree), native, tree)
+        return cls(tree, compile_functions(tree), build_manifest(tree), native)
 
-    @property
-    def fast(self) -> tuple[dict[str, ca.Function], str] | None:
-        """Deployable functions whose learned and collision leaves call hand-written C,
-        and that C.
-
-        None when the policy has no such leaves, or their C could not be built
-        (then the MX code of ``functions`` serves, with a warning saying why).
-        """
-        if not self._fast_built:
-            self._fast_built = True
-            if self._tree is not None:
-                try:
-                    leaf_functions, source = fast_leaves(self._tree)
-                    kernels, kernel_source = fast_collisions(self._tree)
-                except NativeBuildError as exc:
-                    self._slow(f"{exc}; the learned and collision leaves run as CasADi's "
-                               "generic code (5-10x slower)")
-                    return None
-                if leaf_functions or kernels:
-                    self._fast = (deploy_functions(self._tree, leaf_functions=leaf_functions,
-                                                   collision_functions=kernels),
-                                  source + kernel_source)
-        return self._fast
+    def deployed_c(self) -> DeployedC:
+        """The deployed policy's C text (made once): what the export writes and the
+        native library is built from."""
+        if self._deployed is None:
+            self._deployed = deployed_c(self._tree)
+        return self._deployed
 
     def _build_native(self):
-        fast = self.fast
-        f, extra = (fast[0]["c_policy"], fast[1]) if fast else (self.functions["c_policy"], "")
-        # learned leaves' loops vectorise only at -O3 with the machine's vector width (4x here);
-        # the library is built for, and cached on, the machine that calls it
-        flags = ("-O3", "-march=native") if extra else ("-O2",)
+        deployed = self.deployed_c()
+        fname = f"{self.name}_casadi_policy"
+        source = with_entry_points(deployed.text, fname, deployed.sizes, self.dof,
+                                   self.params.size, self.dof)
+        # the learned and collision leaves' loops vectorise only at -O3 with the machine's
+        # vector width (4x here); the library is built for, and cached on, that machine
+        flags = ("-O3", "-march=native") if deployed.native else ("-O2",)
         try:
-            lib = build_library(f, flags, extra)
+            lib = compile_shared(fname, source, flags)
         except NativeBuildError as exc:
             self._slow(f"{exc}; the policy runs on CasADi's virtual machine instead (10-30x "
                        "slower)")
             return None
-        return NativeFunction(lib, f.name(), self.dof, self.params.size, self.dof,
+        return NativeFunction(lib, fname, self.dof, self.params.size, self.dof,
                               self.params.defaults)
 
     def _slow(self, message: str) -> None:
