@@ -29,10 +29,10 @@ from pathlib import Path
 import numpy as np
 
 import treespec
-from treespec.geometry.spheres import bodies_yaml, fit_robot
-from treespec.robot import build_urdf_robot
 from treespec.spec.models import UrdfRobotSpec
 from treespec.spec.source import SourceMap
+from treespec.tree.geometry.spheres import bodies_yaml, fit_robot
+from treespec.tree.robot import build_urdf_robot
 
 Q = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785]
 OBJECTS = {

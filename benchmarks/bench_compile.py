@@ -35,7 +35,7 @@ def workloads(tmp: Path):
     import bench_train
 
     import treespec
-    from treespec.lasa import load_shape
+    from treespec.apps.lasa import load_shape
     from treespec.learn.data import build_training_data
     from treespec.learn.demos import load_spec_demos
     from treespec.policy import compilable

@@ -24,8 +24,8 @@ import numpy as np
 from bench_tasks import DURATION, ROOT, TOLERANCE, novel_starts
 
 import treespec
-from treespec.metrics import success_from
-from treespec.scene import CollisionChecker
+from treespec.apps.metrics import success_from
+from treespec.apps.scene import CollisionChecker
 
 TASKS = ("inspection", "placing1", "placing2")
 

@@ -28,8 +28,8 @@ import casadi as ca
 import numpy as np
 
 import treespec
-from treespec.codegen import STRICT_FLAGS, _mark_parameters_used
-from treespec.compile import forward, task_jacobians
+from treespec.backend.codegen import STRICT_FLAGS, _mark_parameters_used
+from treespec.backend.graph import forward, task_jacobians
 from treespec.policy import compilable
 from treespec.spec import load_spec_text
 from treespec.tree import build_tree

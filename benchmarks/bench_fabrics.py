@@ -162,7 +162,7 @@ def main() -> None:
         fabrics_side(args.fabrics_side, args.urdf)
         return
     import treespec
-    from treespec.robot import robots_dir
+    from treespec.tree.robot import robots_dir
 
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"# {platform.machine()}, {os.cpu_count()} cores, {time.strftime('%Y-%m-%d %H:%M')}, "

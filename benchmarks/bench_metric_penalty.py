@@ -26,7 +26,7 @@ from bench_tasks import ROOT, evaluate_run, novel_starts, reseed
 def metric_share(tree, weights, data) -> float:
     from treespec.learn.modules import LearnedLeafModule
     from treespec.learn.objectives import policy_velocity
-    from treespec.weights import load_weights
+    from treespec.tree.weights import load_weights
 
     loaded = load_weights(weights)
     modules = {k: LearnedLeafModule(leaf.spec, leaf.dim, loaded.leaf(k))
@@ -39,10 +39,10 @@ def metric_share(tree, weights, data) -> float:
 
 def main() -> None:
     from treespec import load
+    from treespec.apps.scene import CollisionChecker
     from treespec.learn.data import build_training_data
     from treespec.learn.demos import load_spec_demos
     from treespec.learn.train import TrainConfig, train
-    from treespec.scene import CollisionChecker
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tasks", default="placing1")

@@ -40,7 +40,7 @@ def timeit(fn, number: int, repeat: int = 7) -> float:
 
 def compile_times() -> dict[str, float]:
     import treespec
-    from treespec.blocks import compile_functions
+    from treespec.backend.blocks import compile_functions
     from treespec.policy import compilable
     from treespec.spec import load_spec
     from treespec.tree import build_tree

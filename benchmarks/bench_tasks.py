@@ -4,7 +4,7 @@ Trains every mode (end_to_end, independent, single_link, joint_space) on every
 task over several seeds, and measures on each trained policy:
   - position and orientation error of the hand against every demonstration,
     rolling out from the demonstration's first configuration at its time
-    stamps (treespec.metrics);
+    stamps (treespec.apps.metrics);
   - success over 10 novel starts per task: every goal (hand point, both finger
     points, the two hand axes) within TOLERANCE after DURATION seconds, no
     collision with the scene (Pinocchio + coal), joint limits respected.
@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 from _report import write_block
 
-from treespec.select import trained_policy
-from treespec.tasks import HORIZON, TOLERANCE, novel_starts
+from treespec.apps.select import trained_policy
+from treespec.apps.tasks import HORIZON, TOLERANCE, novel_starts
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -45,8 +45,8 @@ def evaluate_run(tree, demos, policy, starts, checker) -> dict:
     """``policy`` against the task ``tree``'s demonstrations and from the novel starts;
     success is judged on the task's goals (every goal of ``tree``, the learned leaves'
     included, whatever the policy has)."""
-    from treespec.metrics import judge_until, score_demonstrations
-    from treespec.rollout import rollout
+    from treespec.apps.metrics import judge_until, score_demonstrations
+    from treespec.apps.rollout import rollout
 
     kinematics = tree.compile(native=False)
     scores = score_demonstrations(policy, tree, demos, "panda_hand")
@@ -67,11 +67,11 @@ def run(tasks, seeds, epochs, modes=MODES, progress=False, select=True) -> list[
     """Train and evaluate; one row per (task, mode, seed). The default mode trains
     nothing, so it has one row per task (seed 0). ``select``: choose each run's weights
     among the best-validation ones and a snapshot every 10 epochs on rollouts from
-    SELECT held-out starts (treespec.select; not the evaluation's starts)."""
+    SELECT held-out starts (treespec.apps.select; not the evaluation's starts)."""
     from treespec import load
+    from treespec.apps.scene import CollisionChecker
     from treespec.learn.data import build_training_data
     from treespec.learn.demos import load_spec_demos
-    from treespec.scene import CollisionChecker
     from treespec.tree import hand_designed
 
     rows = []
@@ -107,9 +107,9 @@ def train_run(tree, data, mode: str, seed: int, epochs: int, held_out, checker, 
               progress: bool = False) -> tuple[Path, dict]:
     """One training run in ``tmp``, its weights chosen on rollouts from ``held_out``
     (None: the best-validation weights): (weights file, timing and epochs)."""
+    from treespec.apps.select import run_candidates, select_by_rollout
     from treespec.learn.train import TrainConfig, train
-    from treespec.select import run_candidates, select_by_rollout
-    from treespec.weights import save_weights
+    from treespec.tree.weights import save_weights
 
     config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs, seed=seed,
                                    progress=progress,
@@ -130,7 +130,7 @@ def train_run(tree, data, mode: str, seed: int, epochs: int, held_out, checker, 
 def reseed(tree, seed: int) -> None:
     """Seed ``seed`` draws the learned leaves' initial weights (and, in train, the split
     and the batches), so the seeds are independent trainings."""
-    from treespec.leaves.learned import initial_weights
+    from treespec.tree.leaves.learned import initial_weights
 
     for leaf in tree.leaves.values():
         if leaf.learnable:

@@ -26,13 +26,13 @@ import numpy as np
 import torch
 
 import treespec
+from treespec.apps.rollout import rollout
 from treespec.learn.data import build_training_data
 from treespec.learn.demos import load_demos, save_demos_npz
 from treespec.learn.modules import LearnedLeafModule
 from treespec.learn.objectives import end_to_end_loss
 from treespec.learn.train import TrainConfig, train
 from treespec.policy import compilable
-from treespec.rollout import rollout
 from treespec.spec import load_spec_text
 from treespec.tree import build_tree
 
@@ -170,7 +170,7 @@ def main() -> None:
 
         t_fast = epoch_seconds(make(LearnedLeafModule), data, tree.regularization)
         t_ad = epoch_seconds(make(AutogradJacobianLeaf), data, tree.regularization, repeats=1)
-        from treespec.compile import training_function  # per-sample CasADi, for comparison
+        from treespec.backend.graph import training_function  # per-sample CasADi, for comparison
 
         g = training_function(tree)
         P = tree.params.defaults

@@ -28,13 +28,13 @@ def main() -> None:
     import torch
 
     from treespec import load
+    from treespec.apps.metrics import frame_poses, judge
+    from treespec.apps.plots import draw_paths
+    from treespec.apps.rollout import rollout
+    from treespec.apps.scene import CollisionChecker
+    from treespec.apps.select import trained_policy
     from treespec.learn.data import build_training_data
     from treespec.learn.demos import load_spec_demos
-    from treespec.metrics import frame_poses, judge
-    from treespec.plots import draw_paths
-    from treespec.rollout import rollout
-    from treespec.scene import CollisionChecker
-    from treespec.select import trained_policy
     from treespec.tree import hand_designed
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

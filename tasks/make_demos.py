@@ -3,7 +3,7 @@
     python tasks/make_demos.py [TASK ...]   (default: all three)
 
 For each task it writes ``tasks/<task>.yaml`` (the spec with its scene) and
-``tasks/<task>_demos.npz``, by :func:`treespec.tasks.make_task` (whose module says how
+``tasks/<task>_demos.npz``, by :func:`treespec.apps.tasks.make_task` (whose module says how
 the demonstrations are made and checked). Fixed seeds: the files are reproducible.
 """
 
@@ -12,7 +12,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from treespec.tasks import TASKS, make_task
+from treespec.apps.tasks import TASKS, make_task
 
 HERE = Path(__file__).resolve().parent
 

@@ -37,8 +37,8 @@ def test_reduced_benchmark_runs_and_its_table_is_well_formed(tmp_path):
 
 def test_novel_starts_are_new_feasible_and_distinct():
     from treespec import load
+    from treespec.apps.scene import CollisionChecker
     from treespec.learn.demos import load_demos
-    from treespec.scene import CollisionChecker
 
     tree = load(ROOT / "tasks" / "inspection.yaml")
     starts = bench_tasks.novel_starts("inspection", tree, n=4)

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from test_least_squares import random_trees
 
 from treespec import load
-from treespec.blocks import anchor, deploy_functions, partition
+from treespec.backend.blocks import anchor, deploy_functions, partition
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])

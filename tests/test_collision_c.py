@@ -9,8 +9,8 @@ import pytest
 from conftest import EXAMPLES, tree_from_text
 
 from treespec import load
-from treespec.blocks import deploy_functions
-from treespec.collision_c import fast_collisions
+from treespec.backend.blocks import deploy_functions
+from treespec.backend.collision_c import fast_collisions
 
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
                               reason="no C compiler")

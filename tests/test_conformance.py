@@ -11,11 +11,11 @@ import pytest
 import torch
 from conftest import tree_from_text
 
+from treespec.backend.learned_c import fast_leaves
 from treespec.learn.demos import save_demos_npz
 from treespec.learn.modules import DTYPE, LearnedLeafModule
 from treespec.learn.train import TrainConfig, train
-from treespec.learned_c import fast_leaves
-from treespec.weights import apply_weights, load_weights
+from treespec.tree.weights import apply_weights, load_weights
 
 SPEC = """
 treespec: 1

@@ -86,7 +86,7 @@ def test_info_and_graph(runner, tmp_path):
 
 
 def test_graph_layout_tells_leaf_kinds_apart():
-    from treespec.plots import tree_layout
+    from treespec.apps.plots import tree_layout
 
     boxes = tree_layout(load(ROOT / "examples" / "panda_reach.yaml"))
     assert boxes["node:root"][3] == "root"
@@ -101,7 +101,7 @@ def test_graph_layout_tells_leaf_kinds_apart():
 
 
 def test_graph_shows_a_collision_leaf_as_one_box_with_its_counts():
-    from treespec.plots import tree_layout
+    from treespec.apps.plots import tree_layout
 
     tree = load(ROOT / "examples" / "panda_collision.yaml")
     boxes = tree_layout(tree)

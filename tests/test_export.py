@@ -13,11 +13,11 @@ import pytest
 from conftest import EXAMPLES, ROOT
 
 from treespec import load
-from treespec.blocks import deploy_functions
+from treespec.backend.blocks import deploy_functions
+from treespec.backend.codegen import STRICT_FLAGS
+from treespec.backend.collision_c import fast_collisions
+from treespec.backend.learned_c import fast_leaves
 from treespec.cli import cli
-from treespec.codegen import STRICT_FLAGS
-from treespec.collision_c import fast_collisions
-from treespec.learned_c import fast_leaves
 
 CC = shutil.which("cc") or shutil.which("gcc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler")
@@ -200,7 +200,7 @@ def test_two_policies_link_into_one_program(tmp_path):
 
 
 def test_without_compiler_sources_are_written(tmp_path, monkeypatch):
-    import treespec.codegen as codegen
+    import treespec.backend.codegen as codegen
 
     monkeypatch.setattr(codegen, "find_compiler", lambda: None)
     policy = load(ROOT / "examples" / "planar_reach.yaml").compile(native=False)

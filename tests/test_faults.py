@@ -17,8 +17,8 @@ import pytest
 from hostile import api, assert_refused, run_limited
 
 import treespec
+from treespec.backend.native import FAST_MATH_GUARD, compile_shared
 from treespec.errors import NativeBuildError, TreespecWarning
-from treespec.native import FAST_MATH_GUARD, compile_shared
 
 ROOT = Path(__file__).resolve().parents[1]
 PANDA = ROOT / "examples" / "panda_reach.yaml"
@@ -164,7 +164,7 @@ def _wait_for(path: Path, proc: subprocess.Popen, timeout: float = 120) -> None:
 def test_killed_training_leaves_nothing_that_loads_as_complete(sig, train_dir):
     """An older run's weights are removed when a new run starts; a kill leaves only the
     checkpoint, which compiles with a warning naming its run, and --resume finishes it."""
-    from treespec.weights import load_weights
+    from treespec.tree.weights import load_weights
 
     first = _train(train_dir, "--epochs", "2")
     assert first.wait(timeout=120) == 0, first.communicate()[1][-2000:]
@@ -194,7 +194,7 @@ def test_resumed_training_equals_an_uninterrupted_one(train_dir):
     """Resuming restores the weights, Adam's moments, the schedule and the random state:
     the result is the uninterrupted run's, to the last bit."""
     from treespec.learn.train import TrainConfig, train
-    from treespec.weights import load_weights
+    from treespec.tree.weights import load_weights
 
     tree = treespec.load(train_dir / "s.yaml")
     config = TrainConfig.from_spec(tree.source.spec, epochs=25, lr_schedule="cosine")

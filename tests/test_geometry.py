@@ -14,12 +14,12 @@ import pytest
 from conftest import assert_located, central_jacobian, tree_from_text, validate_edited
 
 from treespec import load as treespec_load
+from treespec.apps.rollout import rollout
+from treespec.apps.scene import CollisionChecker
 from treespec.errors import SpecError, TreespecError
-from treespec.geometry.objects import SceneObject
-from treespec.params import Value
-from treespec.rollout import rollout
-from treespec.scene import CollisionChecker
 from treespec.spec.models import BoxObject, CapsuleObject, CylinderObject, SphereObject
+from treespec.tree.geometry.objects import SceneObject
+from treespec.tree.params import Value
 
 ROOT_DIR = Path(__file__).resolve().parents[1]
 POSE = (np.array([0.1, -0.2, 0.3]), np.array([0.3, -0.5, 1.1]))
@@ -182,7 +182,7 @@ def test_collision_leaf_is_one_node_and_one_barrier_per_pair():
 def test_collision_leaf_is_an_obstacle_leaf_per_pair(rng):
     """The leaf's root terms equal a brute-force sum over its pairs of the obstacle
     barrier at the pair's distance, pulled back with the distance's Jacobian."""
-    from treespec.leaves.barrier import barrier_potential, barrier_weight
+    from treespec.tree.leaves.barrier import barrier_potential, barrier_weight
 
     tree = tree_from_text(PANDA)
     policy = tree.compile(native=False)
@@ -209,10 +209,10 @@ def test_collision_leaf_is_an_obstacle_leaf_per_pair(rng):
 @pytest.fixture(scope="module")
 def panda_fit():
     """Spheres fitted to every Panda link's collision geometry (coverage checked below)."""
-    from treespec.geometry.spheres import fit_robot
-    from treespec.robot import build_urdf_robot
     from treespec.spec.models import UrdfRobotSpec
     from treespec.spec.source import SourceMap
+    from treespec.tree.geometry.spheres import fit_robot
+    from treespec.tree.robot import build_urdf_robot
 
     robot = build_urdf_robot(UrdfRobotSpec(urdf="panda"), ROOT_DIR, SourceMap("t"))
     return robot, fit_robot(robot)
@@ -221,7 +221,7 @@ def panda_fit():
 def test_fitted_spheres_cover_the_panda_meshes(panda_fit):
     """>= 99 % of 10,000 fresh surface samples of every link inside its spheres, none
     reaching more than 2 cm outside its geometry (measured on sphere surface points)."""
-    from treespec.geometry.spheres import coverage_of, link_pieces, sample_surface
+    from treespec.tree.geometry.spheres import coverage_of, link_pieces, sample_surface
 
     robot, fits = panda_fit
     pieces = link_pieces(robot)
@@ -235,10 +235,10 @@ def test_fitted_spheres_cover_the_panda_meshes(panda_fit):
 
 
 def test_fitted_spheres_cover_another_robot():
-    from treespec.geometry.spheres import coverage_of, fit_robot, link_pieces, sample_surface
-    from treespec.robot import build_urdf_robot
     from treespec.spec.models import UrdfRobotSpec
     from treespec.spec.source import SourceMap
+    from treespec.tree.geometry.spheres import coverage_of, fit_robot, link_pieces, sample_surface
+    from treespec.tree.robot import build_urdf_robot
 
     robot = build_urdf_robot(UrdfRobotSpec(urdf="ur5"), ROOT_DIR, SourceMap("t"))
     fits = fit_robot(robot, links=["forearm_link", "wrist_1_link", "wrist_2_link"])
@@ -254,7 +254,7 @@ def test_a_rollout_past_a_box_never_penetrates_it(panda_fit, tmp_path):
     and one collision leaf, no rollout touches the block according to coal's check of
     the Panda's own collision meshes, the root potential never rises, and the hand still
     gets within 3 cm of the target. Without the leaf every start hits the block."""
-    from treespec.geometry.spheres import bodies_yaml
+    from treespec.tree.geometry.spheres import bodies_yaml
 
     _, fits = panda_fit
     arm = [f for f in fits if f.link not in ("panda_link0", "panda_link1")]

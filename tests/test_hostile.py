@@ -182,7 +182,7 @@ def _rewrite_weights(src: Path, dst: Path, change) -> None:
 
 
 def _resum(arrays, meta):
-    from treespec.weights import arrays_sha256
+    from treespec.tree.weights import arrays_sha256
 
     meta["arrays_sha256"] = arrays_sha256(arrays)
 

@@ -13,9 +13,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from treespec.robot import build_urdf_robot
 from treespec.spec.models import UrdfRobotSpec
 from treespec.spec.source import SourceMap
+from treespec.tree.robot import build_urdf_robot
 
 ARMS = ["panda", "ur3", "ur5", "ur10", "xarm7", "so100", "so101", "baxter", "z1",
         "double_pendulum_continuous"]

@@ -13,14 +13,12 @@ from conftest import ROOT
 PACKAGE = ROOT / "treespec"
 # spec -> tree IR -> back end -> policy -> learning -> applications -> CLI
 LAYERS = [
-    ("spec", ["errors", "_version", "spec", "spec.models", "spec.source"]),
-    ("tree IR", ["params", "robot", "collision", "geometry", "maps", "leaves", "tree",
-                 "weights"]),
-    ("back end", ["compile", "blocks", "codegen", "learned_c", "collision_c", "native"]),
-    ("policy", ["policy", "saved"]),
+    ("spec", ["errors", "_version", "spec"]),
+    ("tree IR", ["tree"]),
+    ("back end", ["backend"]),
+    ("policy", ["policy"]),
     ("learning", ["learn"]),
-    ("applications", ["rollout", "metrics", "evaluate", "scene", "demonstrator", "lasa",
-                      "plots", "view", "figures", "select", "demo", "tasks"]),
+    ("applications", ["apps"]),
     ("CLI", ["cli", ""]),
 ]
 

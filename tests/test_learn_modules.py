@@ -8,8 +8,8 @@ import pytest
 import torch
 
 from treespec.learn.modules import DTYPE, CholeskyMetric, CouplingChain, LearnedLeafModule
-from treespec.leaves.learned import chain, initial_weights, metric_factor, potential
 from treespec.spec.models import LearnedLeaf
+from treespec.tree.leaves.learned import chain, initial_weights, metric_factor, potential
 
 
 def random_spec(n, layers=4, features=30, seed=0, **extra):

@@ -12,6 +12,7 @@ import torch
 from conftest import PANDA_ROBOT, ROOT, tree_from_text
 
 from treespec import TreespecError, load
+from treespec.apps.rollout import rollout
 from treespec.errors import WeightsError
 from treespec.learn import train
 from treespec.learn.data import build_training_data
@@ -20,8 +21,7 @@ from treespec.learn.joint_space import load_joint_space
 from treespec.learn.modules import LearnedLeafModule
 from treespec.learn.objectives import policy_velocity
 from treespec.learn.train import TrainConfig
-from treespec.rollout import rollout
-from treespec.weights import apply_weights, load_weights
+from treespec.tree.weights import apply_weights, load_weights
 
 SPIRAL = """
 treespec: 1

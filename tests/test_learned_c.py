@@ -11,7 +11,7 @@ import pytest
 from conftest import tree_from_text
 from test_learn_modules import random_weights
 
-from treespec.learned_c import TEMPLATES, fast_leaves
+from treespec.backend.learned_c import TEMPLATES, fast_leaves
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
 

@@ -7,16 +7,16 @@ import pytest
 from conftest import ROOT, tree_from_text
 
 from treespec import load
-from treespec.cli import cli
-from treespec.metrics import (
+from treespec.apps.metrics import (
     frame_poses,
     orientation_error,
     position_error,
     quaternions,
     within_limits,
 )
-from treespec.rollout import rollout
-from treespec.scene import CollisionChecker
+from treespec.apps.rollout import rollout
+from treespec.apps.scene import CollisionChecker
+from treespec.cli import cli
 
 
 def rot_z(a):
@@ -175,7 +175,7 @@ def test_rollout_explain_writes_leaf_shares_and_goal_distances(runner, tmp_path)
 
 
 def test_time_to_goal_is_the_first_check_within_tolerance():
-    from treespec.metrics import goal_errors, time_to_goal
+    from treespec.apps.metrics import goal_errors, time_to_goal
 
     tree = load(ROOT / "examples" / "panda_reach.yaml")
     policy = tree.compile()

@@ -12,7 +12,7 @@ from conftest import tree_from_text
 import treespec
 from treespec.learn.demos import save_demos_npz
 from treespec.learn.train import TrainConfig, train
-from treespec.weights import load_weights
+from treespec.tree.weights import load_weights
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = """treespec: 1

@@ -1,4 +1,4 @@
-"""Choosing a training run's weights on rollouts from held-out starts (treespec.select)."""
+"""Choosing a training run's weights on rollouts from held-out starts (treespec.apps.select)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ from conftest import tree_from_text
 from test_learn_train import DISAGREE as DISAGREE_TREE
 
 from treespec import select
+from treespec.apps.rollout import rollout
 from treespec.learn.demos import save_demos_npz
-from treespec.rollout import rollout
-from treespec.weights import Weights, load_weights
+from treespec.tree.weights import Weights, load_weights
 
 ATTRACTOR = """
 treespec: 1

@@ -15,8 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from test_least_squares import random_trees
 
 from treespec import load
-from treespec.demo import start_configuration
-from treespec.rollout import rollout
+from treespec.apps.demo import start_configuration
+from treespec.apps.rollout import rollout
 
 DT = 1e-3
 

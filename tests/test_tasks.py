@@ -8,10 +8,10 @@ import pytest
 from conftest import ROOT
 
 from treespec import load
-from treespec.demonstrator import DemonstratorConfig
+from treespec.apps.demonstrator import DemonstratorConfig
+from treespec.apps.metrics import frame_poses
+from treespec.apps.scene import CollisionChecker
 from treespec.learn.demos import load_demos
-from treespec.metrics import frame_poses
-from treespec.scene import CollisionChecker
 
 TASKS = {"inspection": 14, "placing1": 9, "placing2": 12}
 JOINT_SPREAD = 0.3  # rad: median pairwise distance of the final configurations, at least
@@ -75,9 +75,9 @@ def test_the_hand_designed_default_fails_from_novel_starts(task):
     """Without its learned leaves (attractor, axis attractors, joint limits and the
     collision leaf of the scene) the task's default succeeds from at most 2 of the
     benchmark's 10 novel starts: the tasks test learning. The demonstrator completes the
-    task from every one of them (treespec.tasks.novel_starts)."""
-    from treespec.metrics import success_from
-    from treespec.tasks import HORIZON, TOLERANCE, novel_starts
+    task from every one of them (treespec.apps.tasks.novel_starts)."""
+    from treespec.apps.metrics import success_from
+    from treespec.apps.tasks import HORIZON, TOLERANCE, novel_starts
     from treespec.tree import hand_designed
 
     name, tree, _ = task

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from ._version import __version__
 from .errors import SpecError, TreespecError
-from .policy import Policy, compile_policy, load, load_policy
-from .tree import Tree, build_tree
+from .policy.compiled import Policy, compile_policy, load, load_policy
+from .tree.build import Tree, build_tree
 
 __all__ = [
     "Policy", "SpecError", "Tree", "TreespecError", "__version__", "build_tree", "compile_policy",

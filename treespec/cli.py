@@ -105,7 +105,7 @@ def cli() -> None:
 @reports_errors
 def validate(spec: Path) -> None:
     """Check SPEC and print a one-screen summary."""
-    from .policy import load
+    from .policy.compiled import load
 
     tree = load(spec)
     click.echo(tree.summary())
@@ -120,8 +120,8 @@ def info(spec: Path) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    from .blocks import compile_functions
-    from .policy import load
+    from .backend.blocks import compile_functions
+    from .policy.compiled import load
 
     tree = load(spec)
     click.echo(tree.summary())
@@ -147,7 +147,7 @@ def info(spec: Path) -> None:
 @reports_errors
 def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_check: bool) -> None:
     """Compile SPEC and write the policy to OUT (with manifest.json)."""
-    from .policy import load
+    from .policy.compiled import load
 
     policy = load(spec).compile(weights=weights, native=False, check_spec=not no_check)
     if target == "casadi":
@@ -193,7 +193,7 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
           lr_schedule, weight_decay, metric_penalty, seed, single_link, compile_, device,
           resume, select_starts, select_duration, select_tolerance) -> None:
     """Train SPEC's learned leaves on demonstrations; write OUT/weights.safetensors."""
-    from .policy import load
+    from .policy.compiled import load
 
     tree = load(spec)
     from .learn.train import TrainConfig
@@ -206,7 +206,7 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
                                    single_link=single_link, compile=compile_, device=device)
     starts = None
     if select_starts is not None:
-        from .evaluate import parse_starts
+        from .apps.evaluate import parse_starts
 
         starts = parse_starts([str(select_starts)], tree.robot.dof)
         config.snapshot_every = config.checkpoint_every
@@ -232,12 +232,12 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
 
 def _select(tree, result, starts, duration: float, tolerance: float, out: Path) -> None:
     """Replace the best-validation weights by the candidate that does best on rollouts
-    from ``starts`` (treespec.select); write OUT/selection.csv."""
+    from ``starts`` (treespec.apps.select); write OUT/selection.csv."""
     import csv
 
-    from .scene import CollisionChecker
-    from .select import run_candidates, select_by_rollout
-    from .weights import save_weights
+    from .apps.scene import CollisionChecker
+    from .apps.select import run_candidates, select_by_rollout
+    from .tree.weights import save_weights
 
     candidates = run_candidates(result)
     checker = CollisionChecker.from_tree(tree) if tree.scene else None
@@ -286,7 +286,7 @@ def clearance(spec: Path, demos: Path | None, margin: float) -> None:
     """How close SPEC's demonstrations come to each object of its collision leaves, and
     the cutoffs that keep the barriers off them (to paste into the leaves' cutoffs)."""
     from .learn.checks import clearances
-    from .policy import load
+    from .policy.compiled import load
 
     tree = load(spec)
     if not tree.groups:
@@ -343,8 +343,8 @@ def _load_demos(tree, path: Path | None):
 def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, out,
                 no_check, explain) -> None:
     """Integrate qd = pi(q) from one or many starts; write trajectories and plots."""
-    from .evaluate import parse_params, parse_starts, run_rollout
-    from .policy import load
+    from .apps.evaluate import parse_params, parse_starts, run_rollout
+    from .policy.compiled import load
 
     _steps(duration, dt)
     tree = load(spec)
@@ -374,8 +374,8 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
 @reports_errors
 def evaluate_cmd(spec, weights, demos, starts, duration, dt, tolerance, out, no_check) -> None:
     """Position and orientation error against DEMOS; success rate from novel starts."""
-    from .evaluate import parse_starts, run_evaluate
-    from .policy import load
+    from .apps.evaluate import parse_starts, run_evaluate
+    from .policy.compiled import load
 
     _steps(duration, dt)
     tree = load(spec)
@@ -405,7 +405,7 @@ def spheres(robot: str, out: Path | None, overshoot: float, coverage: float, lin
     """Fit spheres to ROBOT's collision geometry (a spec, a URDF or a robot name)."""
     import time
 
-    from .geometry.spheres import bodies_yaml, fit_robot
+    from .tree.geometry.spheres import bodies_yaml, fit_robot
 
     model = _robot_of(robot)
     t0 = time.perf_counter()
@@ -428,12 +428,12 @@ def spheres(robot: str, out: Path | None, overshoot: float, coverage: float, lin
 
 def _robot_of(value: str):
     """The robot of a spec file, or of a URDF path or example-robot-data name."""
-    from .robot import build_urdf_robot
     from .spec.models import UrdfRobotSpec
     from .spec.source import SourceMap
+    from .tree.robot import build_urdf_robot
 
     if value.endswith((".yaml", ".yml")):
-        from .policy import load
+        from .policy.compiled import load
 
         return load(Path(value)).robot
     smap = SourceMap(value)
@@ -458,9 +458,9 @@ def schema() -> None:
 @reports_errors
 def view(spec: Path, q: str, params, out: Path) -> None:
     """Draw the robot of SPEC at a configuration, its body spheres and the scene (PNG)."""
-    from .evaluate import parse_params, parse_starts
-    from .policy import load
-    from .view import draw_scene
+    from .apps.evaluate import parse_params, parse_starts
+    from .apps.view import draw_scene
+    from .policy.compiled import load
 
     tree = load(spec)
     if tree.robot.model is None:
@@ -477,8 +477,8 @@ def view(spec: Path, q: str, params, out: Path) -> None:
 @reports_errors
 def graph(spec: Path, out: Path) -> None:
     """Draw SPEC's transform tree (root, task nodes, leaves) to a PNG."""
-    from .plots import draw_tree
-    from .policy import load
+    from .apps.plots import draw_tree
+    from .policy.compiled import load
 
     draw_tree(load(spec), out)
     click.echo(f"wrote {out}")
@@ -494,7 +494,7 @@ def graph(spec: Path, out: Path) -> None:
 @reports_errors
 def demo(spec: Path, out: Path, duration: float, dt: float) -> None:
     """Compile SPEC, save it, and roll it out from the posture's rest (or q = 0)."""
-    from .demo import run_demo
+    from .apps.demo import run_demo
 
     _steps(duration, dt)
     for line in run_demo(spec, out, duration, dt):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..compile import forward
+from ..backend.graph import forward
 
 
 @dataclass

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..compile import training_function
+from ..backend.graph import training_function
 from ._torch import torch
 from .demos import Demo
 from .modules import DTYPE

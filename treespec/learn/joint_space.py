@@ -11,7 +11,7 @@ import json
 import numpy as np
 
 from ..errors import WeightsError
-from ..weights import Weights, load_weights
+from ..tree.weights import Weights, load_weights
 
 
 def build_mlp(dof: int, hidden: list[int], seed: int):

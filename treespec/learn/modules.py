@@ -1,6 +1,6 @@
 """Torch modules of the learnable leaf, batched, float64, with analytic Jacobians.
 
-They mirror :mod:`treespec.leaves.learned` (same formulas, same weight names)
+They mirror :mod:`treespec.tree.leaves.learned` (same formulas, same weight names)
 and are built from, and exported to, the same arrays. Shapes: a batch of B
 points z (B, n); Jacobians (B, n, n); metrics (B, n, n).
 """
@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from ..leaves.learned import FIXED, layout, split
+from ..tree.leaves.learned import FIXED, layout, split
 from ._torch import nn, torch
 
 DTYPE = torch.float64
@@ -148,7 +148,7 @@ class LearnedLeafModule(nn.Module):
     """One learnable leaf: (z, z*) -> (p, M, Phi) on its task node.
 
     p = -J^T grad Phi_d(e) (B, n), M = J^T M_d(w) J (B, n, n), Phi = Phi_d(e) (B,), with
-    e = w - w* and the latent potential Phi_d of :func:`treespec.leaves.learned.potential`.
+    e = w - w* and the latent potential Phi_d of :func:`treespec.tree.leaves.learned.potential`.
     """
 
     def __init__(self, spec, n: int, weights: dict[str, np.ndarray]):

@@ -23,7 +23,7 @@ from pydantic import ValidationError
 
 from ..errors import TreespecError
 from ..spec.models import TrainSpec
-from ..weights import Weights, load_weights, save_weights, weights_key
+from ..tree.weights import Weights, load_weights, save_weights, weights_key
 from ._torch import torch
 from .data import TrainingData, build_training_data
 from .demos import load_spec_demos

@@ -1,0 +1,270 @@
+"""C export: a compiled policy as dependency-free C99 for a control loop.
+
+``export_c`` writes, into one directory:
+
+- ``<name>.c``: CasADi's generated code for the policy and the potential
+  (SX, so kinematics and hand-designed leaves unroll into straight-line code),
+  the hand-written C of the learned and collision leaves it calls, and
+  treespec's entry points;
+- ``<name>.h``: the interface, documenting the layout of every input and
+  output (joint order, each parameter's offset, size and default, buffer
+  sizes) in comments and macros;
+- ``example_main.c``, ``Makefile``, ``CMakeLists.txt``: a static library and
+  an example that reads q from argv and prints qdot, or times calls;
+- ``manifest.json``: the saved policy's manifest plus the C layout.
+
+The entry points allocate nothing, keep all scratch memory in the caller's
+``<name>_workspace`` and touch no global mutable state, so they are
+re-entrant. Every exported symbol starts with ``<name>_``.
+
+Writing the files is text generation only, the same on every machine and for a
+policy compiled from its spec or loaded from a saved one: nothing is compiled
+or loaded (:func:`deployed_c`). Test-building them is a separate step that
+:func:`export_c` reports.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+
+from ..errors import ExportError
+from .blocks import deploy_functions
+from .collision_c import kernel_source, links
+from .learned_c import leaf_source, supported
+from .native import FAST_MATH_GUARD, compiler_command, find_compiler
+
+STRICT_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic")
+TEMPLATES = Path(__file__).with_name("templates")
+
+
+@dataclass
+class ExportResult:
+    directory: Path
+    files: list[Path]
+    compiler: str | None
+    built: bool
+    messages: list[str] = field(default_factory=list)
+
+
+def _c_name(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_]", "_", text)
+
+
+def _double_list(values) -> str:
+    return ", ".join(repr(float(v)) for v in values) or "0.0"
+
+
+def _stand_in(prefix: str, inputs: list[int], outputs: list[tuple[int, int]]) -> ca.Function:
+    """An SX Function with the signature of the hand-written C function ``prefix``.
+
+    CasADi generates it as a static function whose body :func:`_link` replaces by a
+    call to ``prefix``; so the deployed graph is pure text, with no library to load.
+    """
+    args = [ca.SX.sym(f"i{k}", n) for k, n in enumerate(inputs)]
+    # outputs that depend on an input: CasADi folds away a call whose outputs it knows
+    return ca.Function(prefix, args, [ca.repmat(args[0][0], r, c) for r, c in outputs])
+
+
+def hand_written(tree) -> tuple[dict[str, ca.Function], dict[str, ca.Function], str]:
+    """Stand-ins for the learned and collision leaves that run as hand-written C, and that C."""
+    n_par, dof = tree.params.size, tree.robot.dof
+    leaves, kernels, sources = {}, {}, []
+    for name, leaf in tree.leaves.items():
+        if supported(leaf):
+            prefix = f"{tree.name}_leaf_{name}"
+            leaves[name] = _stand_in(prefix, [leaf.dim, n_par],
+                                     [(leaf.dim, 1), (leaf.dim, leaf.dim), (1, 1)])
+            sources.append(leaf_source(prefix, leaf, n_par))
+    for name in tree.groups:
+        prefix = f"{tree.name}_collision_{name}"
+        frames = (12 + 6 * dof) * len(links(tree.leaves[name]))
+        kernels[name] = _stand_in(prefix, [frames, n_par], [(dof, 1), (dof, dof), (1, 1)])
+        sources.append(kernel_source(prefix, tree, tree.leaves[name]))
+    return leaves, kernels, "".join(sources)
+
+
+_SIGNATURE = "(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)"
+
+
+def _link(src: str, prefix: str) -> str:
+    """Make the generated stand-in of ``prefix`` call the hand-written ``prefix``."""
+    pattern = re.compile(r"^(/\* " + re.escape(prefix) + r":\([^\n]*\*/\n)(static int \w+" +
+                         re.escape(_SIGNATURE) + r" \{\n).*?^\}\n", re.M | re.S)
+    found = pattern.findall(src)
+    if len(found) != 1:
+        raise ExportError(f"internal error: CasADi's code for {prefix} was not recognised "
+                          f"({len(found)} matches); please report it")
+    return pattern.sub(lambda m: f"int {prefix}{_SIGNATURE};\n{m.group(1)}{m.group(2)}"
+                                 f"  return {prefix}(arg, res, iw, w, mem);\n}}\n", src)
+
+
+@dataclass(frozen=True)
+class DeployedC:
+    """The deployed policy as C: ``<name>_casadi_policy`` (q, params) -> qd and
+    ``<name>_casadi_potential`` (q, params) -> Phi (CasADi's ABI), each calling the
+    hand-written C of the learned and collision leaves; ``sizes`` the largest
+    workspace either needs (arg, res, iw, w); ``native`` whether hand-written loops
+    are in it (they vectorise at ``-O3 -march=native``)."""
+
+    name: str
+    text: str
+    sizes: dict[str, int]
+    native: bool
+
+
+def deployed_c(tree) -> DeployedC:
+    """The C of ``tree``'s deployed policy: text generation only, the same on every
+    machine (nothing is compiled or loaded)."""
+    leaves, kernels, extra = hand_written(tree)
+    functions = deploy_functions(tree, leaf_functions=leaves, collision_functions=kernels)
+    deployed = [functions["c_policy"], functions["c_potential"]]
+    sizes = {k: max(getattr(f, f"sz_{k}")() for f in deployed) for k in ("arg", "res", "iw", "w")}
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{tree.name}.c", {"with_header": False, "with_export": False,
+                                                 "casadi_real": "double",
+                                                 "casadi_int": "long long int"})
+        for f in deployed:
+            cg.add(f)
+        src = Path(cg.generate(tmp + "/")).read_text()
+    for prefix in [f.name() for f in (*leaves.values(), *kernels.values())]:
+        src = _link(src, prefix)
+    text = FAST_MATH_GUARD + _mark_parameters_used(src) + extra
+    return DeployedC(tree.name, text, sizes, bool(extra))
+
+
+_DEFINITION = re.compile(r"^(?:static )?[A-Za-z_][\w \*]*\b\w+\(([^()]*)\)\s*\{\s*$")
+
+
+def _mark_parameters_used(src: str) -> str:
+    """Add ``(void)p;`` for every parameter of every function definition.
+
+    CasADi's generated functions take (arg, res, iw, w, mem) whether they use
+    them or not; this keeps ``-Wall -Wextra -Werror`` builds quiet without
+    compiler-specific pragmas.
+    """
+    out = []
+    for line in src.splitlines():
+        out.append(line)
+        m = _DEFINITION.match(line)
+        if m and m.group(1).strip() not in ("", "void"):
+            names = [re.findall(r"\w+", p)[-1] for p in m.group(1).split(",")]
+            out.append("  " + " ".join(f"(void){n};" for n in names))
+    return "\n".join(out) + "\n"
+
+
+def _check_macro_names(policy) -> None:
+    """Joints whose C names coincide (``a-b`` and ``a_b``) would define one macro twice."""
+    seen: dict[str, str] = {}
+    for j in policy.joint_names:
+        key = _c_name(j).upper()
+        if key in seen:
+            raise ExportError(f"joints '{seen[key]}' and '{j}' get the same C name "
+                              f"{policy.name.upper()}_Q_{key}; rename one in the URDF")
+        seen[key] = j
+
+
+def _header_layout(name: str, policy, sizes: dict) -> dict[str, str]:
+    _check_macro_names(policy)
+    N = name.upper()
+    joints = "\n".join(f" *   q[{i}]  {j}" for i, j in enumerate(policy.joint_names))
+    joint_macros = "\n".join(f"#define {N}_Q_{_c_name(j).upper()} {i}"
+                             for i, j in enumerate(policy.joint_names))
+    params, param_macros = [], []
+    for p in policy.params.items.values():
+        params.append(f" *   params[{p.offset}..{p.offset + p.size - 1}]  {p.name} "
+                      f"(size {p.size}), default [{_double_list(p.default)}]")
+        param_macros += [f"#define {N}_PARAM_{p.name.upper()}_OFFSET {p.offset}",
+                         f"#define {N}_PARAM_{p.name.upper()}_SIZE {p.size}"]
+    return {
+        "NAME": name, "NAME_UPPER": N, "NQ": str(policy.dof),
+        "NPARAMS": str(policy.params.size),
+        "JOINTS": joints, "JOINT_MACROS": joint_macros,
+        "PARAMS": "\n".join(params) or " *   (none)",
+        "PARAM_MACROS": "\n".join(param_macros),
+        "SZ_ARG": str(sizes["arg"] + 1), "SZ_RES": str(sizes["res"] + 1),
+        "SZ_IW": str(sizes["iw"] + 1), "SZ_W": str(sizes["w"] + 1),
+        "SPEC_SHA256": policy.manifest.get("spec_sha256", ""),
+        "VERSION": policy.manifest.get("treespec_version", ""),
+        "DEFAULTS": _double_list(policy.params.defaults),
+    }
+
+
+def _fill(template: str, values: dict[str, str]) -> str:
+    text = (TEMPLATES / template).read_text()
+    for key, value in values.items():
+        text = text.replace("@" + key + "@", value)
+    leftover = re.findall(r"@[A-Z_]+@", text)
+    if leftover:
+        raise ExportError(f"template {template}: unfilled {leftover}")
+    return text
+
+
+def generate_c(policy) -> dict[str, str]:
+    """File name -> text of the whole export (nothing is written or compiled)."""
+    name = policy.name
+    deployed = policy.deployed_c()
+    src = deployed.text
+    values = _header_layout(name, policy, deployed.sizes)
+    manifest = dict(policy.manifest, c={
+        "header": f"{name}.h", "source": f"{name}.c",
+        "policy": f"int {name}_policy(const double *q, const double *params, double *qdot, "
+                  f"{name}_workspace *ws)",
+        "potential": f"int {name}_potential(const double *q, const double *params, "
+                     f"double *phi, {name}_workspace *ws)",
+        "default_params": f"void {name}_default_params(double *params)",
+        "nq": policy.dof, "nparams": policy.params.size, "nqdot": policy.dof,
+        "workspace": {k: int(values[f"SZ_{k.upper()}"]) for k in ("arg", "res", "iw", "w")},
+        "return_codes": {"0": "success", "1": "q or params not finite (qdot zeroed)",
+                         "2": "result not finite (qdot zeroed)"},
+    })
+    return {
+        f"{name}.h": _fill("policy.h.in", values),
+        f"{name}.c": src + _fill("policy.c.in", values),
+        "example_main.c": FAST_MATH_GUARD + _fill("example_main.c.in", values),
+        "Makefile": _fill("Makefile.in", values),
+        "CMakeLists.txt": _fill("CMakeLists.txt.in", values),
+        "manifest.json": json.dumps(manifest, indent=2) + "\n",
+    }
+
+
+def test_build(directory: Path, name: str, cc: list[str]) -> tuple[bool, str]:
+    """Compile ``<name>.c`` and the example with strict flags; (ok, compiler output)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [*cc, *STRICT_FLAGS, "-o", f"{tmp}/example", str(directory / "example_main.c"),
+               str(directory / f"{name}.c"), "-lm"]
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            return False, f"the compiler could not be run: {exc}"
+    return proc.returncode == 0, proc.stderr.strip()
+
+
+def export_c(policy, directory: str | Path, build: bool = True) -> ExportResult:
+    """Write the C export of ``policy`` into ``directory`` and test-build it."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    files = []
+    for fname, text in generate_c(policy).items():
+        (directory / fname).write_text(text)
+        files.append(directory / fname)
+    result = ExportResult(directory, files, find_compiler(), False)
+    if not build:
+        return result
+    if result.compiler is None:
+        result.messages.append("no C compiler found (set CC): the sources are written but "
+                               "could not be test-built")
+        return result
+    ok, log = test_build(directory, policy.name, compiler_command() or [])
+    if not ok:
+        raise ExportError(f"{directory / (policy.name + '.c')}: the generated C does not build "
+                          f"with {result.compiler} {' '.join(STRICT_FLAGS)}:\n{log}")
+    result.built = True
+    result.messages.append(f"test-built with {result.compiler} {' '.join(STRICT_FLAGS)}")
+    return result

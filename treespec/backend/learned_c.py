@@ -1,0 +1,142 @@
+"""Hand-written C for learned leaves, with the CasADi external-function ABI.
+
+CasADi's MX code for a learned leaf calls libm's ``sin`` and ``cos`` one
+element at a time (about 80 us per 10 x 200 leaf here). This module emits the
+same leaf, (z, params) -> (p, M, Phi) exactly as :mod:`treespec.tree.leaves.learned`
+defines it, as plain C99 loops: the weights are ``static const`` tables, each
+layer's sin and cos come from one vectorisable kernel on the shared argument
+(``templates/sincos.c.in``), and all scratch memory is on the stack (about
+``8 D + 4 n^2`` doubles). The deployed policy calls it through a stand-in
+(:func:`treespec.backend.codegen.deployed_c`), so its C is text on every machine;
+:func:`fast_leaves` builds it into CasADi external Functions, which the tests
+compare with the leaf's MX code.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .native import compile_shared
+
+TEMPLATES = Path(__file__).with_name("templates")
+
+
+def supported(leaf) -> bool:
+    """Coupling-layer leaves (n >= 2); the scalar layers of n = 1 stay in MX."""
+    return leaf.learnable and leaf.dim >= 2
+
+
+def c_table(name: str, values, ctype: str = "double") -> str:
+    flat = np.asarray(values).ravel()
+    body = ", ".join(repr(float(v)) if ctype == "double" else str(int(v)) for v in flat)
+    return f"static const {ctype} {name}[{max(flat.size, 1)}] = {{{body or '0'}}};\n"
+
+
+def fill_template(name: str, values: dict[str, str]) -> str:
+    """``templates/<name>`` with every ``@KEY@`` replaced by ``values[KEY]``."""
+    body = (TEMPLATES / name).read_text()
+    for key, value in values.items():
+        body = body.replace("@" + key + "@", value)
+    return body
+
+
+def sparsity_text(rows: int, cols: int) -> str:
+    """A dense rows x cols pattern in CasADi's sparsity format, as a C initialiser."""
+    return ", ".join(map(str, dense_sparsity(rows, cols)))
+
+
+def dense_sparsity(rows: int, cols: int) -> list[int]:
+    return [rows, cols, *[c * rows for c in range(cols + 1)], *list(range(rows)) * cols]
+
+
+def leaf_source(prefix: str, leaf, n_par: int) -> str:
+    """C source of one learned leaf; the entry point is ``prefix`` (CasADi's ABI)."""
+    from ..tree.leaves.learned import soft_length, split
+
+    spec, n, W = leaf.spec, leaf.dim, leaf.weights
+    D, M, na = spec.features, spec.layers, n // 2
+    nb = n - na
+    hidden = list(spec.hidden)
+    src = [(TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", prefix)]
+    ia = [split(n, m)[0] for m in range(M)]
+    ib = [split(n, m)[1] for m in range(M)]
+    src.append(c_table(f"{prefix}_ia", ia, "int") + c_table(f"{prefix}_ib", ib, "int"))
+    src.append(c_table(f"{prefix}_alpha", [W[f"chain.{m}.alpha"] for m in range(M)]))
+    src.append(c_table(f"{prefix}_beta", [W[f"chain.{m}.beta"] for m in range(M)]))
+    for key, th in (("s", "theta_s"), ("t", "theta_t")):  # (D, nb) each, stored [k][i]
+        src.append(c_table(f"{prefix}_t{key}", [W[f"chain.{m}.{th}"].T for m in range(M)]))
+    for i in range(len(hidden)):  # transposed, [in][out]: the loops run along outputs
+        src.append(c_table(f"{prefix}_W{i}", W[f"metric.W{i}"].T) +
+                   c_table(f"{prefix}_b{i}", W[f"metric.b{i}"]))
+    for k in ("Wd", "bd", "Wo", "bo"):
+        src.append(c_table(f"{prefix}_{k}", W[f"metric.{k}"]))
+    goal_const = leaf.goal.param is None
+    if goal_const:
+        src.append(c_table(f"{prefix}_wgoal", leaf.latent(leaf.goal.const)))
+    sizes = [n, *hidden]
+    mlp = []
+    for i in range(len(hidden)):
+        inp = "w" if i == 0 else f"h{i - 1}"
+        out_n = sizes[i + 1]
+        mlp.append(f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = {prefix}_b{i}[r];\n"
+                   f"  for (c = 0; c < {sizes[i]}; ++c) {{\n"
+                   f"    const double x = {inp}[c], *col = {prefix}_W{i} + c * {out_n};\n"
+                   f"    for (r = 0; r < {out_n}; ++r) h{i}[r] += col[r] * x;\n  }}\n"
+                   f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = h{i}[r] > 0.0 ? h{i}[r] : 0.0;\n")
+    last = f"h{len(hidden) - 1}"
+    if goal_const:
+        goal = f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - {prefix}_wgoal[r];\n"
+    elif hasattr(leaf.goal, "c_code"):  # a goal in a pose parameter: computed, then mapped
+        goal = (f"  {{ double zg[{n}];\n" + leaf.goal.c_code("zg", "arg[1]") +
+                f"  {prefix}_chain(zg, wg, 0); }}\n"
+                f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - wg[r];\n")
+    else:
+        goal = (f"  {prefix}_chain(arg[1] + {leaf.goal.param.offset}, wg, 0);\n"
+                f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - wg[r];\n")
+    if spec.potential == "soft":
+        length = soft_length(W)
+        potential = (f"    const double rad = sqrt(acc + {length**2!r});\n"
+                     f"    phi = rad - {length!r};\n"
+                     f"    for (r = 0; r < {n}; ++r) g[r] = e[r] / rad;\n")
+    else:
+        potential = (f"    phi = 0.5 * acc;\n"
+                     f"    for (r = 0; r < {n}; ++r) g[r] = e[r];\n")
+    values = {
+        "P": prefix, "N": str(n), "D": str(D), "M": str(M), "NA": str(na), "NB": str(nb),
+        "SCALE": repr(float(np.sqrt(2.0 / D))), "EPS": repr(float(spec.metric_eps)),
+        "HIDDEN_DECL": " ".join(f"double h{i}[{h}];" for i, h in enumerate(hidden)),
+        "MLP": "".join(mlp), "LAST": last, "HLAST": str(hidden[-1]), "GOAL": goal,
+        "POTENTIAL": potential,
+        "NOFF": str(n * (n - 1) // 2), "NPAR": str(n_par),
+        "SP_Z": sparsity_text(n, 1), "SP_P": sparsity_text(n_par, 1),
+        "SP_PO": sparsity_text(n, 1), "SP_M": sparsity_text(n, n),
+        "SP_PHI": sparsity_text(1, 1),
+    }
+    src.append(fill_template("learned_leaf.c.in", values))
+    return "".join(src)
+
+
+def build_external(prefix: str, source: str) -> ca.Function:
+    """Compile ``source`` (cached) and wrap ``prefix`` with casadi.external.
+
+    Raises :class:`~treespec.errors.NativeBuildError` when it cannot be built.
+    """
+    lib = compile_shared(prefix, "#include <math.h>\n" + source, ("-O2",))
+    return ca.external(prefix, str(lib))
+
+
+def fast_leaves(tree) -> tuple[dict[str, ca.Function], str]:
+    """External Functions (built) for every supported learned leaf, and their C source:
+    the hand-written C evaluated by CasADi's virtual machine, for checking it."""
+    functions, sources = {}, []
+    for name, leaf in tree.leaves.items():
+        if not supported(leaf):
+            continue
+        prefix = f"{tree.name}_leaf_{name}"
+        src = leaf_source(prefix, leaf, tree.params.size)
+        functions[name] = build_external(prefix, src)
+        sources.append(src)
+    return functions, "".join(sources)

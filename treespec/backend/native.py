@@ -1,0 +1,251 @@
+"""A compiled-C fast path for calling a policy from Python, and the one C build helper.
+
+The deployed policy's C (the text the export writes, :func:`treespec.backend.codegen.deployed_c`),
+wrapped in two small entry points (one state; a loop over many states), is built into
+a shared library with the system C compiler, cached by the source's hash (and
+the CPU, for ``-march=native``). Python calls it through ctypes, which costs a
+few microseconds per call instead of the ~25 us of CasADi's virtual machine.
+
+Every build goes through :func:`compile_shared`, which reports each failure
+(no compiler, a failing one, an unwritable cache) as a :class:`NativeBuildError`
+that names the cause and the fix. The entry points check their inputs and
+outputs for NaN and infinity (status 1 and 2, as in the exported C) and refuse
+to be built with ``-ffast-math``, which would remove those checks.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import platform
+import shlex
+import shutil
+import subprocess
+import tempfile
+import threading
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import NativeBuildError
+
+# Every generated file starts with this: fast math folds the finiteness checks away
+# (x - x == 0 becomes true), so a policy would return NaN with status 0.
+FAST_MATH_GUARD = """
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__)
+#error "treespec checks for NaN and infinity: build without -ffast-math or -ffinite-math-only"
+#endif
+"""
+
+WRAPPER = """
+/* treespec entry points for {fname}: 0 ok, 1 input not finite, 2 result not finite */
+#define TS_SZ_ARG {sz_arg}
+#define TS_SZ_RES {sz_res}
+#define TS_SZ_IW {sz_iw}
+#define TS_SZ_W {sz_w}
+
+static int {fname}_finite(const casadi_real *x, long long n) {{
+  long long i;
+  casadi_real acc = 0.0;
+  for (i = 0; i < n; ++i) acc += x[i] - x[i]; /* 0 for finite x, NaN for NaN and inf */
+  return acc == 0.0;
+}}
+
+int {fname}_one(const casadi_real *q, const casadi_real *p, casadi_real *out) {{
+  const casadi_real *arg[TS_SZ_ARG + 1];
+  casadi_real *res[TS_SZ_RES + 1];
+  casadi_int iw[TS_SZ_IW + 1];
+  casadi_real w[TS_SZ_W + 1];
+  if (!{fname}_finite(q, {nq}) || !{fname}_finite(p, {npar})) return 1;
+  arg[0] = q; arg[1] = p; res[0] = out;
+  if ({fname}(arg, res, iw, w, 0) || !{fname}_finite(out, {nout})) return 2;
+  return 0;
+}}
+
+/* each state's status in status[k], its output zeroed when not 0; the number that failed.
+ * The loop repeats _one's checks inline (workspace declared once, the shared parameters
+ * checked once); a first version that called _one per state, with branchy checks, measured
+ * 1.09x the unchecked batch (docs/performance.md). */
+long long {fname}_many(const casadi_real *Q, const casadi_real *P, long long p_stride,
+                       casadi_real *OUT, long long n, int *status) {{
+  const casadi_real *arg[TS_SZ_ARG + 1];
+  casadi_real *res[TS_SZ_RES + 1];
+  casadi_int iw[TS_SZ_IW + 1];
+  casadi_real w[TS_SZ_W + 1];
+  long long k, failed = 0, i;
+  int shared_ok = p_stride != 0 || {fname}_finite(P, {npar});
+  for (k = 0; k < n; ++k) {{
+    const casadi_real *q = Q + k * {nq}, *p = P + k * p_stride;
+    casadi_real *out = OUT + k * {nout};
+    int rc = 0;
+    if (!shared_ok || !{fname}_finite(q, {nq}) || (p_stride && !{fname}_finite(p, {npar}))) {{
+      rc = 1;
+    }} else {{
+      arg[0] = q; arg[1] = p; res[0] = out;
+      if ({fname}(arg, res, iw, w, 0) || !{fname}_finite(out, {nout})) rc = 2;
+    }}
+    status[k] = rc;
+    if (rc) {{
+      for (i = 0; i < {nout}; ++i) out[i] = 0.0;
+      ++failed;
+    }}
+  }}
+  return failed;
+}}
+"""
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("TREESPEC_CACHE") or Path.home() / ".cache" / "treespec"
+    return Path(root)
+
+
+def compiler_command() -> list[str] | None:
+    """The C compiler as a command: ``$CC`` split like a shell (``ccache gcc``), else cc/gcc."""
+    cc = os.environ.get("CC", "").strip()
+    if cc:
+        return shlex.split(cc)
+    found = shutil.which("cc") or shutil.which("gcc")
+    return [found] if found else None
+
+
+def find_compiler() -> str | None:
+    """The compiler command as one string, for messages; None when there is none."""
+    cmd = compiler_command()
+    return shlex.join(cmd) if cmd else None
+
+
+@cache
+def cpu_signature() -> str:
+    """What ``-march=native`` code depends on: the CPU's model and feature flags."""
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+        lines = [ln for ln in info.splitlines() if ln.startswith(("model name", "flags"))][:2]
+        return hashlib.sha256("\n".join(lines).encode()).hexdigest()[:16]
+    except OSError:
+        return platform.machine() + platform.processor()
+
+
+def compile_shared(name: str, source: str, flags: tuple[str, ...]) -> Path:
+    """Build ``source`` into ``<cache>/<name>-<key>.so`` (or reuse it); the one C build.
+
+    The key covers the source, the flags, the compiler command and, with
+    ``-march=native``, the CPU. Builds run in a folder inside the cache, so the
+    final rename never crosses filesystems, and parallel builders never see half
+    a file. Raises :class:`NativeBuildError` naming the cause and the fix.
+    """
+    cmd = compiler_command()
+    if cmd is None:
+        raise NativeBuildError("no C compiler found: install gcc or clang, or set CC")
+    native = any(f.startswith("-march=native") for f in flags)
+    key_text = "\n".join([source, " ".join(flags), shlex.join(cmd),
+                          cpu_signature() if native else ""])
+    key = hashlib.sha256(key_text.encode()).hexdigest()[:20]
+    root = cache_dir()
+    lib = root / f"{name}-{key}.so"
+    if lib.exists():
+        return lib
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = tempfile.mkdtemp(prefix=".build-", dir=root)
+    except OSError as exc:
+        raise NativeBuildError(f"the build cache {root} is not writable ({exc.strerror}): set "
+                               "TREESPEC_CACHE to a writable folder") from None
+    try:
+        c_file = Path(tmp) / f"{name}.c"
+        c_file.write_text(source)
+        out = Path(tmp) / lib.name
+        try:
+            proc = subprocess.run([*cmd, *flags, "-shared", "-fPIC", "-o", str(out), str(c_file),
+                                   "-lm"], capture_output=True, text=True, timeout=900)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            raise NativeBuildError(f"the C compiler '{shlex.join(cmd)}' could not be run "
+                                   f"({exc}); install one or set CC") from None
+        if proc.returncode != 0 or not out.is_file():
+            log = " ".join(proc.stderr.strip().splitlines()[:3])[:400]
+            raise NativeBuildError(f"'{shlex.join(cmd)}' failed to build {name} (exit "
+                                   f"{proc.returncode}){': ' + log if log else ''}; fix or "
+                                   "unset CC")
+        try:
+            os.replace(out, lib)
+        except OSError as exc:
+            raise NativeBuildError(f"the build cache {root} is not writable ({exc.strerror}): "
+                                   "set TREESPEC_CACHE to a writable folder") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return lib
+
+
+def with_entry_points(source: str, fname: str, sizes: dict[str, int], nq: int, npar: int,
+                      nout: int) -> str:
+    """``source`` (which defines ``fname`` with CasADi's ABI and workspace ``sizes``)
+    plus the ``<fname>_one`` / ``<fname>_many`` entry points."""
+    return source + WRAPPER.format(fname=fname, sz_arg=sizes["arg"], sz_res=sizes["res"],
+                                   sz_iw=sizes["iw"], sz_w=sizes["w"], nq=nq, npar=npar,
+                                   nout=nout)
+
+
+class _Buffers:
+    """One thread's q, parameter and output buffers, and their addresses."""
+
+    __slots__ = ("q", "p", "out", "pq", "pp", "pout")
+
+    def __init__(self, n_in: int, n_par: int, n_out: int):
+        self.q, self.p, self.out = np.zeros(n_in), np.zeros(max(n_par, 1)), np.zeros(n_out)
+        self.pq, self.pp, self.pout = self.q.ctypes.data, self.p.ctypes.data, self.out.ctypes.data
+
+
+class NativeFunction:
+    """ctypes binding of ``<name>_one`` and ``<name>_many``.
+
+    Safe to call from several threads at once: each thread gets its own buffers
+    (ctypes releases the GIL during the call, so shared ones would mix answers).
+    """
+
+    def __init__(self, lib_path: Path, name: str, n_in: int, n_par: int, n_out: int,
+                 defaults: np.ndarray):
+        self._lib = ctypes.CDLL(str(lib_path))
+        ptr = ctypes.c_void_p
+        self._one = getattr(self._lib, f"{name}_one")
+        self._one.argtypes = [ptr, ptr, ptr]
+        self._one.restype = ctypes.c_int
+        self._many = getattr(self._lib, f"{name}_many")
+        self._many.argtypes = [ptr, ptr, ctypes.c_longlong, ptr, ctypes.c_longlong, ptr]
+        self._many.restype = ctypes.c_longlong
+        self.n_in, self.n_par, self.n_out = n_in, n_par, n_out
+        self._defaults = np.zeros(max(n_par, 1))
+        self._defaults[:n_par] = defaults
+        self._defaults.flags.writeable = False
+        self.defaults_ptr = self._defaults.ctypes.data
+        self._local = threading.local()
+
+    def buffers(self) -> _Buffers:
+        """This thread's buffers (made on its first call)."""
+        try:
+            return self._local.b
+        except AttributeError:
+            self._local.b = _Buffers(self.n_in, self.n_par, self.n_out)
+            return self._local.b
+
+    def call(self, b: _Buffers, params_ptr: int) -> int:
+        """Status of qd = f(b.q, params) into b.out (0 ok, 1 input, 2 result not finite)."""
+        return self._one(b.pq, params_ptr, b.pout)
+
+    def many(self, Q: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Q (N, n_in); P (n_par,) shared or (N, n_par) per state -> (out (N, n_out), status).
+
+        ``status`` is None when every state succeeded, else each state's status.
+        """
+        Q = np.ascontiguousarray(Q, dtype=float)
+        n = Q.shape[0]
+        P = np.ascontiguousarray(P, dtype=float)
+        stride = self.n_par if P.ndim == 2 else 0
+        if P.size == 0:
+            P = np.zeros(1)
+        out = np.empty((n, self.n_out))
+        status = np.empty(n, dtype=np.intc)
+        failed = self._many(Q.ctypes.data, P.ctypes.data, stride, out.ctypes.data, n,
+                            status.ctypes.data)
+        return out, (status if failed else None)

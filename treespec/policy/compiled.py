@@ -1,0 +1,358 @@
+"""The compiled policy: qd = pi(q, params), plus its terms, tasks and potential.
+
+numpy in, numpy out. Single calls and batches go through a compiled C
+library (built once and cached, see :mod:`treespec.backend.native`) when a C compiler
+is available, else through CasADi's virtual machine. The other outputs
+(``terms``, ``task``, ``potential``, ``leaf``) use the CasADi Functions.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .._version import __version__
+from ..backend.blocks import compile_functions
+from ..backend.codegen import DeployedC, deployed_c, export_c
+from ..backend.native import NativeFunction, compile_shared, with_entry_points
+from ..errors import NativeBuildError, NonFiniteError, TreespecError, TreespecWarning, did_you_mean
+from ..spec import load_spec
+from ..tree.build import Tree, build_tree
+from ..tree.weights import apply_weights, load_weights, weights_key
+from .saved import cross_check, read_saved, save_policy
+
+
+class Policy:
+    """A compiled transform-tree policy.
+
+    Attributes: ``name``; ``joint_names`` (the order of q); ``params`` (the
+    parameter layout); ``functions`` (CasADi Functions by role: ``policy``,
+    ``terms``, ``potential``, ``task_<node>``, ``leaf_<leaf>``); ``native_message``
+    (why the C fast path is not used, or None).
+
+    Calls check their input: q must have shape (dof,) (``batch``: (N, dof)),
+    parameters their names and sizes. NaN or infinity in q or the parameters, or
+    in the result, raise :class:`~treespec.errors.NonFiniteError` with the
+    exported C's status (1 input, 2 result), on the C and the CasADi path alike.
+    A policy may be called from several threads at once.
+    """
+
+    def __init__(self, tree: Tree, functions: Mapping[str, ca.Function], manifest: dict,
+                 native: bool = True):
+        self.name, self.joint_names, self.params = tree.name, list(tree.robot.joint_names), \
+            tree.params
+        self.functions = functions
+        self.manifest = manifest
+        self.dof = len(self.joint_names)
+        self._qshape = (self.dof,)
+        self._tree = tree  # the deployed C is generated from it when first needed
+        self._deployed: DeployedC | None = None
+        self.native_message: str | None = None
+        self._native = self._build_native() if native else None
+        self._maps: dict[int, ca.Function] = {}
+
+    # ------------------------------------------------------------ building
+    @classmethod
+    def from_tree(cls, tree, native: bool = True) -> Policy:
+        return cls(tree, compile_functions(tree), build_manifest(tree), native)
+
+    def deployed_c(self) -> DeployedC:
+        """The deployed policy's C text (made once): what the export writes and the
+        native library is built from."""
+        if self._deployed is None:
+            self._deployed = deployed_c(self._tree)
+        return self._deployed
+
+    def _build_native(self):
+        deployed = self.deployed_c()
+        fname = f"{self.name}_casadi_policy"
+        source = with_entry_points(deployed.text, fname, deployed.sizes, self.dof,
+                                   self.params.size, self.dof)
+        # the learned and collision leaves' loops vectorise only at -O3 with the machine's
+        # vector width (4x here); the library is built for, and cached on, that machine
+        flags = ("-O3", "-march=native") if deployed.native else ("-O2",)
+        try:
+            lib = compile_shared(fname, source, flags)
+        except NativeBuildError as exc:
+            self._slow(f"{exc}; the policy runs on CasADi's virtual machine instead (10-30x "
+                       "slower)")
+            return None
+        return NativeFunction(lib, fname, self.dof, self.params.size, self.dof,
+                              self.params.defaults)
+
+    def _slow(self, message: str) -> None:
+        self.native_message = message
+        warnings.warn(message, TreespecWarning, stacklevel=4)
+
+    @property
+    def backend(self) -> str:
+        return "c" if self._native is not None else "casadi"
+
+    # ------------------------------------------------------------- calling
+    def _pvec(self, params: dict) -> np.ndarray:
+        if not params:
+            return self.params.defaults
+        try:
+            return self.params.pack(params)
+        except KeyError as exc:
+            raise TreespecError(str(exc.args[0])) from None
+        except ValueError as exc:
+            raise TreespecError(str(exc)) from None
+
+    def _as_q(self, q) -> np.ndarray:
+        """q as a float array of shape (dof,), or a TreespecError saying what it is."""
+        try:
+            arr = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            raise TreespecError(f"q must be {self.dof} numbers (joints "
+                                f"{', '.join(self.joint_names)}), got {type(q).__name__}"
+                                ) from None
+        if arr.shape != self._qshape:
+            hint = "; for many states use policy.batch" if arr.ndim == 2 else ""
+            raise TreespecError(f"q must have shape ({self.dof},), one value per joint "
+                                f"({', '.join(self.joint_names)}); got shape {arr.shape}{hint}")
+        return arr
+
+    def __call__(self, q, **params) -> np.ndarray:
+        """qd (dof,) for q (dof,); parameters by name override their defaults."""
+        native = self._native
+        if native is None:
+            return self._casadi_one(q, params)
+        try:  # this thread's buffers (the checks here cost about 0.1 us)
+            b = native._local.b
+        except AttributeError:
+            b = native.buffers()
+        try:
+            if q.shape != self._qshape:
+                raise ValueError
+            b.q[:] = q
+        except (AttributeError, TypeError, ValueError):  # a list, a wrong shape, not numbers
+            b.q[:] = self._as_q(q)
+        if params:
+            b.p[:self.params.size] = self._pvec(params)
+            rc = native._one(b.pq, b.pp, b.pout)
+        else:
+            rc = native._one(b.pq, native.defaults_ptr, b.pout)
+        if rc:
+            raise self._nonfinite(rc, b.q, params)
+        return b.out.copy()
+
+    def _casadi_one(self, q, params: dict) -> np.ndarray:
+        qv, pv = self._as_q(q), self._pvec(params)
+        if not (np.isfinite(qv).all() and np.isfinite(pv).all()):
+            raise self._nonfinite(1, qv, params)
+        out = np.asarray(self.functions["policy"](qv, pv)).reshape(-1)
+        if not np.isfinite(out).all():
+            raise self._nonfinite(2, qv, params)
+        return out
+
+    def _nonfinite(self, status: int, q: np.ndarray, params: dict) -> NonFiniteError:
+        if status == 1:
+            bad = [self.joint_names[i] for i in np.flatnonzero(~np.isfinite(q))]
+            pv = self._pvec(params)
+            bad += [p.name for p in self.params.items.values()
+                    if not np.isfinite(pv[p.offset:p.offset + p.size]).all()]
+            return NonFiniteError(f"NaN or infinity in the input ({', '.join(bad)}); the "
+                                  "policy returns nothing for it (status 1)", 1)
+        return NonFiniteError("the policy's result is not finite at this q (a singular "
+                              "metric with regularization 0, or a formula outside its "
+                              "domain); status 2", 2)
+
+    def batch(self, Q, **params) -> np.ndarray:
+        """qd (N, dof) for Q (N, dof). A parameter may be given per state, shape (N, size).
+
+        Raises :class:`~treespec.errors.NonFiniteError` for the first state whose input
+        or result is not finite; :meth:`batch_status` reports each state instead.
+        """
+        out, status = self.batch_status(Q, **params)
+        if status is not None and status.any():
+            k = int(np.flatnonzero(status)[0])
+            raise NonFiniteError(f"state {k} of {len(status)}: " + str(self._nonfinite(
+                int(status[k]), np.asarray(Q, float)[k], {}).issues[0].message),
+                int(status[k]))
+        return out
+
+    def batch_status(self, Q, **params) -> tuple[np.ndarray, np.ndarray | None]:
+        """(qd (N, dof), status): each state's status (0 ok, 1 input, 2 result not
+        finite; its qd zeroed), or None when all succeeded."""
+        Q = self._as_batch(Q)
+        n = Q.shape[0]
+        if n == 0:
+            return np.zeros((0, self.dof)), None
+        P = self._batch_params(n, params)
+        if self._native is not None:
+            return self._native.many(Q, P)
+        f = self._maps.get(n)
+        if f is None:
+            f = self._maps[n] = self.functions["policy"].map(n, "serial")
+        Pm = np.broadcast_to(P, (n, self.params.size)) if P.ndim == 1 else P
+        out = np.asarray(f(Q.T, Pm.T)).T.reshape(n, self.dof)
+        status = np.where(np.isfinite(Q).all(1) & np.isfinite(Pm).all(1), 0, 1)
+        status[(status == 0) & ~np.isfinite(out).all(1)] = 2
+        if not status.any():
+            return out, None
+        out[status != 0] = 0.0
+        return out, status.astype(np.intc)
+
+    def _as_batch(self, Q) -> np.ndarray:
+        try:
+            arr = np.asarray(Q, dtype=float)
+        except (TypeError, ValueError):
+            raise TreespecError(f"Q must be an array of shape (N, {self.dof}) of numbers") \
+                from None
+        if arr.ndim != 2 or arr.shape[1] != self.dof:
+            raise TreespecError(f"Q must have shape (N, {self.dof}), one row per state and "
+                                f"one column per joint; got shape {arr.shape}")
+        return arr
+
+    def _batch_params(self, n: int, params: dict) -> np.ndarray:
+        per_state = {k: v for k, v in params.items() if np.ndim(v) == 2}
+        base = self._pvec({k: v for k, v in params.items() if k not in per_state})
+        if not per_state:
+            return base
+        P = np.tile(base, (n, 1))
+        for k, v in per_state.items():
+            item = self.params.items.get(k)
+            if item is None:
+                raise TreespecError(f"unknown parameter '{k}'" + did_you_mean(k, self.params.items))
+            try:
+                arr = np.asarray(v, dtype=float)
+            except (TypeError, ValueError):
+                raise TreespecError(f"parameter '{k}' must be numbers") from None
+            if arr.shape != (n, item.size):
+                raise TreespecError(f"parameter '{k}' per state must have shape ({n}, "
+                                    f"{item.size}); got {arr.shape}")
+            P[:, item.offset:item.offset + item.size] = arr
+        return P
+
+    def _call(self, role: str, q, params: dict):
+        if role not in self.functions:
+            known = [k for k in self.functions if k.startswith(role.split("_")[0])]
+            raise TreespecError(f"no function '{role}'" + did_you_mean(role, known))
+        out = self.functions[role](self._as_q(q), self._pvec(params))
+        out = out if isinstance(out, tuple) else (out,)
+        return tuple(np.asarray(o) for o in out)
+
+    def potential(self, q, **params) -> float:
+        """The root potential Phi_r(q) = sum_k Phi_k(psi_k(q))."""
+        return float(self._call("potential", q, params)[0].item())
+
+    def terms(self, q, **params) -> tuple[np.ndarray, np.ndarray]:
+        """Root metric M_r (dof x dof, without eps_r) and force p_r (dof,)."""
+        M, p = self._call("terms", q, params)
+        return M, p.reshape(-1)
+
+    def task(self, node: str, q, **params) -> tuple[np.ndarray, np.ndarray]:
+        """A node's coordinates z (n,) and Jacobian dz/dq (n x dof)."""
+        z, J = self._call(f"task_{node}", q, params)
+        return z.reshape(-1), J
+
+    def leaf(self, name: str, q, **params) -> tuple[np.ndarray, np.ndarray]:
+        """A leaf's (p, M) pulled back to the root: J^T p (dof,), J^T M J (dof x dof)."""
+        p, M = self._call(f"leaf_{name}", q, params)
+        return p.reshape(-1), M
+
+    def distances(self, leaf: str, q, **params) -> tuple[np.ndarray, np.ndarray]:
+        """A collision leaf's signed pair distances d (pairs,) and dd/dq (pairs x dof),
+        in the order of ``pair_names(leaf)``."""
+        d, J = self._call(f"distances_{leaf}", q, params)
+        return d.reshape(-1), J
+
+    def pair_names(self, leaf: str) -> list[str]:
+        """``<body>_<i>_<object>`` or ``<body>_<i>_<body>_<j>`` for each pair of a
+        collision leaf."""
+        names = self.manifest.get("collision", {}).get(leaf)
+        if names is None:
+            raise TreespecError(f"'{leaf}' is not a collision leaf" + did_you_mean(
+                leaf, self.manifest.get("collision", {})))
+        return list(names)
+
+    # ------------------------------------------------------------- storage
+    def save(self, directory: str | Path) -> Path:
+        """Write the policy as data: its spec, URDF and weights, every CasADi Function
+        (for use without treespec) and ``manifest.json`` (see :mod:`treespec.policy.saved`)."""
+        return save_policy(self, directory)
+
+    def export_c(self, directory: str | Path, build: bool = True):
+        """Write the dependency-free C99 export (see :mod:`treespec.backend.codegen`)."""
+        return export_c(self, directory, build)
+
+    def __repr__(self) -> str:
+        return (f"Policy('{self.name}', dof={self.dof}, params={list(self.params.items)}, "
+                f"backend={self.backend})")
+
+
+def build_manifest(tree) -> dict:
+    return {
+        "treespec_version": __version__,
+        "format": 2,
+        "name": tree.name,
+        "spec_sha256": tree.source.sha256,
+        "weights_key": weights_key(tree),
+        "dof": tree.robot.dof,
+        "joint_names": tree.robot.joint_names,
+        "parameters": tree.params.layout(),
+        "regularization": tree.regularization,
+        "nodes": {n: {"dim": node.dim, "parent": node.parent,
+                      "map": node.map.type if node.map else None}
+                  for n, node in tree.nodes.items()},
+        "leaves": {n: {"type": leaf.type, "node": leaf.node} for n, leaf in tree.leaves.items()},
+        "collision": {n: [p.name(g.spheres) for p in g.pairs] for n, g in tree.groups.items()},
+    }
+
+
+def compile_policy(tree: Tree, weights: str | Path | None = None, native: bool = True,
+                   check_spec: bool = True) -> Policy:
+    """Compile ``tree`` into a callable :class:`Policy`.
+
+    ``weights``: a file written by ``treespec train``; its learned weights are baked
+    into the CasADi graph as constants (no torch at run time). ``check_spec=False``
+    uses weights trained for other learned leaves or another tree above them, as long
+    as the shapes fit. ``native``: call the policy through a compiled C library (built
+    once and cached) when a C compiler is available.
+    """
+    if weights is None:
+        return Policy.from_tree(tree, native=native)
+    tree = tree.copy()
+    loaded = load_weights(weights)
+    if not loaded.complete:
+        warnings.warn(f"{weights}: a checkpoint of training run {loaded.run} at epoch "
+                      f"{loaded.epoch}, which had not finished (its best weights so far)",
+                      TreespecWarning, stacklevel=3)
+    apply_weights(tree, loaded, weights, check_spec=check_spec)
+    return Policy.from_tree(tree, native=native)
+
+
+@dataclass
+class CompilableTree(Tree):
+    """A tree that compiles itself (what :func:`treespec.load` returns):
+    ``tree.compile(...)`` is :func:`compile_policy` ``(tree, ...)``."""
+
+    def compile(self, weights: str | Path | None = None, native: bool = True,
+                check_spec: bool = True) -> Policy:
+        return compile_policy(self, weights, native, check_spec)
+
+
+def compilable(tree: Tree) -> CompilableTree:
+    """``tree`` with a ``compile`` method (the same data, not a copy)."""
+    if isinstance(tree, CompilableTree):
+        return tree
+    return CompilableTree(**{f.name: getattr(tree, f.name) for f in fields(Tree)})
+
+
+def load(path: str | Path) -> CompilableTree:
+    """Read a spec file and build its tree (located errors on bad input)."""
+    return compilable(build_tree(load_spec(path)))
+
+
+def load_policy(directory: str | Path, native: bool = True) -> Policy:
+    """Load a policy written by :meth:`Policy.save`: checked, then rebuilt from its data."""
+    tree, manifest = read_saved(directory)
+    policy = Policy.from_tree(tree, native=native)
+    cross_check(Path(directory), manifest, policy)
+    return policy

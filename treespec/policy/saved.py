@@ -1,0 +1,133 @@
+"""Saved policies: a folder of data that :func:`treespec.load_policy` rebuilds the policy from.
+
+A saved policy holds
+
+- ``spec.yaml``: the spec's text; ``robot.urdf``: a copy of its URDF (URDF robots);
+- ``weights.safetensors``: the learned leaves' weights (policies with learned leaves);
+- ``<role>.casadi``: every CasADi Function, for loading with CasADi alone;
+- ``manifest.json``: the layout (joints, parameters, nodes, leaves) and the sha256
+  of every file.
+
+Loading checks every file against the manifest's checksums before reading any,
+then rebuilds the policy from the spec, URDF and weights, which are data, and
+cross-checks the result against the manifest. It never deserialises the
+``.casadi`` files: CasADi's deserialiser loads the shared library that an
+``external`` function names while it reads, so a crafted file could run code.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from pathlib import Path
+
+from ..errors import TreespecError
+from ..spec import load_spec_text
+from ..spec.source import read_text
+from ..tree.build import build_tree
+from ..tree.weights import apply_weights, load_weights, save_weights, tree_weights
+
+MANIFEST = "manifest.json"
+SPEC, URDF, WEIGHTS = "spec.yaml", "robot.urdf", "weights.safetensors"
+_ROLE = re.compile(r"^[A-Za-z0-9_]{1,200}\.casadi$")
+MAX_MANIFEST = 1 << 20
+
+
+class SavedPolicyError(TreespecError):
+    """A saved policy's folder is incomplete, damaged or inconsistent."""
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def save_policy(policy, directory: str | Path) -> Path:
+    """Write ``policy`` into ``directory`` (see the module's docstring)."""
+    tree = policy._tree
+    if tree is None:
+        raise TreespecError("this policy was not compiled from a tree and cannot be saved")
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / SPEC).write_text(tree.source.text, encoding="utf-8")
+    files = [SPEC]
+    if tree.robot.urdf_path is not None:
+        (directory / URDF).write_bytes(Path(tree.robot.urdf_path).read_bytes())
+        files.append(URDF)
+    if any(leaf.learnable for leaf in tree.leaves.values()) or any(
+            s.type == "learned" for s in tree.source.spec.leaves.values()):
+        save_weights(directory / WEIGHTS, tree_weights(tree))
+        files.append(WEIGHTS)
+    for role, f in policy.functions.items():
+        f.save(str(directory / f"{role}.casadi"))
+        files.append(f"{role}.casadi")
+    manifest = dict(policy.manifest, functions=sorted(policy.functions),
+                    files={name: _sha256(directory / name) for name in files})
+    (directory / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
+    return directory
+
+
+def _manifest(directory: Path) -> dict:
+    path = directory / MANIFEST
+    try:
+        if path.stat().st_size > MAX_MANIFEST:
+            raise SavedPolicyError(f"{path}: larger than {MAX_MANIFEST} bytes")
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise SavedPolicyError(f"{directory}: not a saved treespec policy (manifest.json: "
+                               f"{exc})") from None
+    if not isinstance(manifest, dict):
+        raise SavedPolicyError(f"{path}: not a JSON object")
+    if manifest.get("format") != 2:
+        raise SavedPolicyError(f"{path}: format {manifest.get('format')!r}; this treespec reads "
+                               "saved policies of format 2 (re-save older ones from their spec)")
+    files = manifest.get("files")
+    if not isinstance(files, dict) or SPEC not in files:
+        raise SavedPolicyError(f"{path}: no 'files' with checksums, or no {SPEC} among them")
+    return manifest
+
+
+def _check_files(directory: Path, files: dict) -> None:
+    """Every file the manifest lists: a plain file of this folder, matching its sha256."""
+    for name, digest in files.items():
+        if not isinstance(name, str) or not (name in (SPEC, URDF, WEIGHTS) or _ROLE.match(name)):
+            raise SavedPolicyError(f"{directory / MANIFEST}: unexpected file name {name!r} (a "
+                                   "saved policy holds only its own files, no paths)")
+        path = directory / name
+        if path.is_symlink() or not path.is_file():
+            raise SavedPolicyError(f"{path}: missing, or not a plain file")
+        if not isinstance(digest, str) or _sha256(path) != digest:
+            raise SavedPolicyError(f"{path}: does not match its checksum in {MANIFEST} (the "
+                                   "folder is damaged or was edited); save the policy again")
+
+
+def read_saved(directory: str | Path):
+    """The tree of a policy written by :meth:`Policy.save` (its files checked against the
+    manifest first), and the manifest; :func:`treespec.load_policy` compiles it and
+    :func:`cross_check` s the result."""
+    directory = Path(directory)
+    manifest = _manifest(directory)
+    files = manifest["files"]
+    _check_files(directory, files)
+    loaded = load_spec_text(read_text(directory / SPEC), str(directory / SPEC), directory)
+    is_urdf = hasattr(loaded.spec.robot, "urdf")
+    if is_urdf and URDF not in files:
+        raise SavedPolicyError(f"{directory}: the spec names a URDF robot but {URDF} is missing")
+    tree = build_tree(loaded, directory / URDF if is_urdf else None)
+    if WEIGHTS in files:
+        tree = tree.copy()
+        apply_weights(tree, load_weights(directory / WEIGHTS), directory / WEIGHTS)
+    return tree, manifest
+
+
+def cross_check(directory: Path, manifest: dict, policy) -> None:
+    """The rebuilt policy must be the one the manifest describes."""
+    ours = policy.manifest
+    for key in ("name", "dof", "joint_names", "parameters", "nodes", "leaves"):
+        if manifest.get(key) != ours.get(key):
+            raise SavedPolicyError(f"{directory / MANIFEST}: '{key}' does not match the saved "
+                                   f"spec ({manifest.get(key)!r:.80} vs {ours.get(key)!r:.80})")

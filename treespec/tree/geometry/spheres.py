@@ -1,0 +1,316 @@
+"""Spheres that cover a robot's collision geometry, link by link.
+
+For each link, the URDF's collision geometry (meshes and primitives, loaded
+through Pinocchio's geometry model and queried with coal) is sampled on its
+surface (area-weighted), and a grid of candidate centres inside it is scored:
+a centre at depth ``d`` below the surface (coal's distance to it) gets the
+radius ``d + overshoot``, so the sphere reaches at most ``overshoot`` past the
+surface it is nearest to. A greedy set cover then takes, one at a time, the
+candidate that covers the most surface samples not yet covered, until the
+requested fraction is covered.
+
+``fit_robot`` reports, per link, the fraction of a fresh set of 10,000 surface
+samples inside the spheres and the largest overshoot, measured: points on
+each sphere's surface that lie outside the link's geometry, and their
+distance to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...errors import RobotError
+
+DEFAULT_OVERSHOOT = 0.02  # m
+DEFAULT_COVERAGE = 0.99
+REFINE = 4  # random candidates around each of the deepest third of the grid points
+
+
+@dataclass
+class Piece:
+    """One collision geometry of a link: triangles in the link's frame, and coal's object."""
+
+    V: np.ndarray  # (n, 3)
+    F: np.ndarray  # (m, 3) vertex indices
+    shape: object  # coal geometry, in the link frame through ``transform``
+    transform: object  # coal.Transform3s: piece frame -> link frame
+
+    def area(self) -> np.ndarray:
+        a, b, c = (self.V[self.F[:, k]] for k in range(3))
+        return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+
+
+@dataclass
+class LinkFit:
+    link: str
+    spheres: list[tuple[np.ndarray, float]] = field(default_factory=list)  # (centre, radius)
+    coverage: float = 0.0  # fraction of fresh surface samples inside a sphere
+    overshoot: float = 0.0  # m, the farthest a sphere reaches outside the geometry
+
+
+def _box_mesh(half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    V = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * half
+    F = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    return V, F
+
+
+def _revolved(profile: list[tuple[float, float]], n: int = 32) -> tuple[np.ndarray, np.ndarray]:
+    """A closed surface of revolution about z from (radius, z) points, bottom to top."""
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    V: list[list[float]] = []
+    F: list[list[int]] = []
+    rings: list[list[int]] = []
+    for r, z in profile:
+        if r == 0:
+            rings.append([len(V)])
+            V.append([0.0, 0.0, z])
+        else:
+            rings.append(list(range(len(V), len(V) + n)))
+            V += [[r * np.cos(a), r * np.sin(a), z] for a in ang]
+    for lo, hi in zip(rings[:-1], rings[1:], strict=True):
+        for k in range(n):
+            a, b = lo[k % len(lo)], lo[(k + 1) % len(lo)]
+            c, d = hi[k % len(hi)], hi[(k + 1) % len(hi)]
+            if len(lo) > 1:
+                F.append([a, b, d] if len(hi) > 1 else [a, b, c])
+            if len(hi) > 1:
+                F.append([a, d, c])
+    return np.array(V), np.array(F)
+
+
+def _primitive_mesh(shape) -> tuple[np.ndarray, np.ndarray]:
+    kind = type(shape).__name__
+    if kind == "Box":
+        return _box_mesh(np.asarray(shape.halfSide, float))
+    if kind == "Sphere":
+        r = shape.radius
+        t = np.linspace(-np.pi / 2, np.pi / 2, 17)
+        return _revolved([(r * np.cos(a), r * np.sin(a)) for a in t])
+    if kind == "Cylinder":
+        r, h = shape.radius, shape.halfLength
+        return _revolved([(0, -h), (r, -h), (r, h), (0, h)])
+    if kind == "Capsule":
+        r, h = shape.radius, shape.halfLength
+        t = np.linspace(0, np.pi / 2, 9)
+        low = [(r * np.sin(a), -h - r * np.cos(a)) for a in t]
+        high = [(r * np.cos(a), h + r * np.sin(a)) for a in t]
+        return _revolved(low + high)
+    raise RobotError(f"collision geometry of type {kind} is not supported for sphere fitting "
+                     "(meshes, boxes, spheres, cylinders and capsules are)")
+
+
+def link_pieces(robot) -> dict[str, list[Piece]]:
+    """Each link's collision geometry, in the link's own frame (the URDF's <collision>)."""
+    import coal
+
+    geom = robot.collision_model("fitting spheres")
+    out: dict[str, list[Piece]] = {}
+    for g in geom.geometryObjects:
+        frame = robot.model.frames[g.parentFrame]
+        # geometry placements are relative to the parent joint; the link frame is too
+        in_link = frame.placement.inverse() * g.placement
+        shape = g.geometry
+        if hasattr(shape, "num_tris"):
+            V = np.asarray(shape.vertices(), float)
+            F = np.array([[shape.tri_indices(i)[k] for k in range(3)]
+                          for i in range(shape.num_tris)], dtype=int)
+        else:
+            V, F = _primitive_mesh(shape)
+        T = coal.Transform3s()
+        T.setRotation(in_link.rotation)
+        T.setTranslation(in_link.translation)
+        Vl = V @ in_link.rotation.T + in_link.translation
+        out.setdefault(frame.name, []).append(Piece(Vl, F, shape, T))
+    if not out:
+        raise RobotError(f"{robot.urdf_path}: the URDF has no collision geometry to fit "
+                         "spheres to")
+    return out
+
+
+def sample_surface(pieces: list[Piece], n: int, rng) -> np.ndarray:
+    """n points on the pieces' surfaces, uniformly by area."""
+    areas = np.concatenate([p.area() for p in pieces])
+    tris = np.concatenate([np.stack([p.V[p.F[:, k]] for k in range(3)], 1) for p in pieces])
+    idx = rng.choice(len(areas), size=n, p=areas / areas.sum())
+    u, v = rng.random(n), rng.random(n)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    t = tris[idx]
+    return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+
+
+def _inside(piece: Piece, P: np.ndarray) -> np.ndarray:
+    """Points inside the piece's closed surface: odd crossings of a ray, 3 rays voting."""
+    a, b, c = (piece.V[piece.F[:, k]] for k in range(3))
+    e1, e2 = b - a, c - a
+    votes = np.zeros(len(P), int)
+    for d in (np.array([0.5773, 0.5774, 0.5775]), np.array([-0.6, 0.7, -0.3873]),
+              np.array([0.1, -0.2, 0.9747])):
+        h = np.cross(d, e2)
+        det = np.einsum("ij,ij->i", e1, h)
+        ok = np.abs(det) > 1e-12
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        s = P[:, None, :] - a[None]
+        u = np.einsum("pij,ij->pi", s, h) * inv
+        q = np.cross(s, e1[None])
+        v = np.einsum("ij,pij->pi", np.broadcast_to(d, e1.shape), q) * inv
+        t = np.einsum("ij,pij->pi", e2, q) * inv
+        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+        votes += hit.sum(1) % 2
+    return votes >= 2
+
+
+def _depth(piece: Piece, P: np.ndarray) -> np.ndarray:
+    """Distance from each point to the piece's surface (coal; unsigned)."""
+    import coal
+
+    point, req = coal.Sphere(0.0), coal.DistanceRequest()
+    out = np.empty(len(P))
+    for i, p in enumerate(P):
+        T = coal.Transform3s()
+        T.setTranslation(p)
+        out[i] = abs(coal.distance(piece.shape, piece.transform, point, T, req,
+                                   coal.DistanceResult()))
+    return out
+
+
+def _candidates(pieces: list[Piece], per_axis: int, rng) -> tuple[np.ndarray, np.ndarray]:
+    """Points inside the link's geometry, and their depth in the piece holding them: a
+    grid, and around its deepest third a few random points within half a cell (the
+    medial axis seldom lies on a grid line; a point closer to a centre than that centre's
+    depth is inside the same piece, so no inside test is needed for them)."""
+    centres, depths = [], []
+    for piece in pieces:
+        lo, hi = piece.V.min(0), piece.V.max(0)
+        axes = [np.linspace(lo[k], hi[k], per_axis + 2)[1:-1] for k in range(3)]
+        G = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+        G = G[_inside(piece, G)]
+        if not len(G):
+            continue
+        D = _depth(piece, G)
+        centres.append(G)
+        depths.append(D)
+        cell = (hi - lo) / (per_axis + 1)
+        deep = D >= np.quantile(D, 2.0 / 3.0)
+        jitter = rng.uniform(-0.5, 0.5, (int(deep.sum()), REFINE, 3)) * cell
+        near = np.linalg.norm(jitter, axis=2) < D[deep][:, None]
+        J = (G[deep][:, None, :] + jitter)[near]
+        if len(J):
+            centres.append(J)
+            depths.append(_depth(piece, J))
+    if not centres:  # a very thin piece: its vertices' centroid, at no depth
+        return (np.array([np.mean(p.V, 0) for p in pieces]), np.zeros(len(pieces)))
+    return np.concatenate(centres), np.concatenate(depths)
+
+
+def _covers(S: np.ndarray, C: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """covers[i, j]: sample i lies in sphere j (|s - c|^2 <= r^2, without an (n, m, 3) array;
+    in float32 about the link's centre, which is exact to well below a micrometre here)."""
+    o = S.mean(0)
+    S32, C32 = (S - o).astype(np.float32), (C - o).astype(np.float32)
+    M = S32 @ C32.T  # |s - c|^2 <= r^2  <=>  2 s.c + r^2 - |c|^2 >= |s|^2, in place
+    M *= 2.0
+    M += (R * R - (C * C - 2.0 * C * o + o * o).sum(1)).astype(np.float32)[None]
+    return M >= (S32 * S32).sum(1)[:, None]
+
+
+def _greedy(S: np.ndarray, C: np.ndarray, R: np.ndarray, target: float) -> list[int]:
+    """Candidates chosen, one at a time, until ``target`` of S is covered."""
+    covers = _covers(S, C, R)
+    covered = np.zeros(len(S), bool)
+    chosen: list[int] = []
+    while covered.mean() < target and len(chosen) < len(C):
+        gain = covers[~covered].sum(0)
+        best = int(np.argmax(gain))
+        if gain[best] == 0:
+            break
+        chosen.append(best)
+        covered |= covers[:, best]
+    return chosen
+
+
+def _prune(S: np.ndarray, C: np.ndarray, R: np.ndarray, chosen: list[int],
+           target: float) -> list[int]:
+    """Drop spheres, smallest first, while the rest still cover ``target`` of S."""
+    covers = _covers(S, C[chosen], R[chosen])
+    keep = list(range(len(chosen)))
+    for k in sorted(keep, key=lambda k: R[chosen[k]]):
+        rest = [j for j in keep if j != k]
+        if rest and covers[:, rest].any(1).mean() >= target:
+            keep = rest
+    return [chosen[k] for k in keep]
+
+
+def fit_link(link: str, pieces: list[Piece], rng, overshoot: float = DEFAULT_OVERSHOOT,
+             coverage: float = DEFAULT_COVERAGE, per_axis: int = 16) -> LinkFit:
+    C, depth = _candidates(pieces, per_axis, rng)
+    R = depth + 0.95 * overshoot  # a margin under the limit for the measured overshoot
+    S = sample_surface(pieces, 4000, rng)
+    target = min(1.0, coverage + 0.25 * (1 - coverage))  # fresh samples vary by ~0.1 %
+    chosen = _prune(S, C, R, _greedy(S, C, R, target), target)
+    fit = LinkFit(link, [(C[i], float(R[i])) for i in chosen])
+    check = sample_surface(pieces, 10_000, rng)
+    fit.coverage = coverage_of(fit, check)
+    if fit.coverage < coverage:  # fill the gaps the subsample missed, on the full set
+        inside = _covers(check, C[chosen], R[chosen]).any(1)
+        gaps = check[~inside]  # the greedy needs only the samples not yet covered
+        need = np.ceil((coverage + 0.5 * (1 - coverage)) * len(check)) - inside.sum()
+        more = _greedy(gaps, C, R, min(1.0, need / len(gaps)))
+        fit.spheres += [(C[i], float(R[i])) for i in more]
+        fit.coverage = coverage_of(fit, sample_surface(pieces, 10_000, rng))
+    fit.overshoot = measured_overshoot(fit, pieces, rng)
+    return fit
+
+
+def coverage_of(fit: LinkFit, S: np.ndarray) -> float:
+    if not fit.spheres:
+        return 0.0
+    C = np.array([c for c, _ in fit.spheres])
+    R = np.array([r for _, r in fit.spheres])
+    return float(_covers(S, C, R).any(1).mean())
+
+
+def measured_overshoot(fit: LinkFit, pieces: list[Piece], rng, per_sphere: int = 200) -> float:
+    """The largest distance from a point of a sphere's surface, outside every piece, to the
+    link's geometry (m)."""
+    worst = 0.0
+    for c, r in fit.spheres:
+        u = rng.normal(size=(per_sphere, 3))
+        P = c + r * u / np.linalg.norm(u, axis=1, keepdims=True)
+        outside = np.ones(len(P), bool)
+        for piece in pieces:
+            outside &= ~_inside(piece, P)
+        if outside.any():
+            d = np.min([_depth(piece, P[outside]) for piece in pieces], axis=0)
+            worst = max(worst, float(d.max()))
+    return worst
+
+
+def fit_robot(robot, overshoot: float = DEFAULT_OVERSHOOT, coverage: float = DEFAULT_COVERAGE,
+              links: list[str] | None = None, seed: int = 0) -> list[LinkFit]:
+    """Spheres for every link with collision geometry (or the ``links`` named)."""
+    rng = np.random.default_rng(seed)
+    pieces = link_pieces(robot)
+    names = links or list(pieces)
+    unknown = [n for n in names if n not in pieces]
+    if unknown:
+        raise RobotError(f"no collision geometry on {', '.join(unknown)}; links with some: "
+                         f"{', '.join(pieces)}")
+    return [fit_link(n, pieces[n], rng, overshoot, coverage) for n in names]
+
+
+def bodies_yaml(fits: list[LinkFit], header: str = "") -> str:
+    """The fitted spheres as a spec's ``bodies:`` section (one body per link)."""
+    lines = [f"# {line}" for line in header.splitlines()] + ["bodies:"]
+    for fit in fits:
+        lines.append(f"  {fit.link}:  # coverage {fit.coverage:.4f}, overshoot "
+                     f"{fit.overshoot * 100:.2f} cm")
+        lines.append(f"    link: {fit.link}")
+        lines.append("    spheres:")
+        for c, r in fit.spheres:
+            lines.append(f"      - {{offset: [{c[0]:.4f}, {c[1]:.4f}, {c[2]:.4f}], "
+                         f"radius: {r:.4f}}}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,208 @@
+"""Runtime parameters: named inputs of a compiled policy, packed in one vector.
+
+A spec value written ``$name`` becomes a :class:`ParamRef` into that vector; a
+literal becomes a constant. Both turn into CasADi expressions with ``sx``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..errors import SpecError, did_you_mean
+from ..spec.source import PathKey, SourceMap
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    offset: int
+    size: int
+    default: np.ndarray
+
+
+class Params:
+    """The layout of the parameter vector: name -> (offset, size, default)."""
+
+    def __init__(self, values: dict[str, float | list[float]]):
+        self.items: dict[str, Param] = {}
+        self.poses: set[str] = set()  # the parameters some goal uses as a pose (resolve_goal)
+        offset = 0
+        for name, value in values.items():
+            arr = np.atleast_1d(np.asarray(value, dtype=float))
+            self.items[name] = Param(name, offset, arr.size, arr)
+            offset += arr.size
+        self.size = offset
+        self.defaults = np.concatenate([p.default for p in self.items.values()]) \
+            if self.items else np.zeros(0)
+
+    def pack(self, overrides: dict[str, object] | None = None) -> np.ndarray:
+        """The parameter vector with ``overrides`` (name -> value) applied."""
+        vec = self.defaults.copy()
+        for name, value in (overrides or {}).items():
+            if name not in self.items:
+                raise KeyError(f"unknown parameter '{name}'" + did_you_mean(name, self.items))
+            p = self.items[name]
+            arr = np.asarray(value, dtype=float)
+            if arr.ndim > 1:
+                raise ValueError(f"parameter '{name}' is a vector of size {p.size}, got an "
+                                 f"array of shape {arr.shape}")
+            arr = arr.ravel()
+            if arr.size != p.size:
+                raise ValueError(f"parameter '{name}' has size {p.size}, got {arr.size}")
+            if name in self.poses:
+                check_pose(name, arr)
+            vec[p.offset:p.offset + p.size] = arr
+        return vec
+
+    def layout(self) -> list[dict]:
+        return [{"name": p.name, "offset": p.offset, "size": p.size,
+                 "default": p.default.tolist()} for p in self.items.values()]
+
+
+@dataclass(frozen=True)
+class Value:
+    """A constant (``param`` None) or a reference to a parameter (``const`` unused)."""
+
+    const: np.ndarray
+    param: Param | None = None
+
+    @property
+    def size(self) -> int:
+        return self.param.size if self.param else int(self.const.size)
+
+    def sx(self, P: Any) -> Any:
+        if self.param is not None:
+            return P[self.param.offset:self.param.offset + self.param.size]
+        return ca.DM(self.const)
+
+    def numeric(self, pvec: np.ndarray) -> np.ndarray:
+        if self.param is not None:
+            return pvec[self.param.offset:self.param.offset + self.param.size]
+        return self.const
+
+
+def resolve_value(raw, params: Params, smap: SourceMap, path: PathKey,
+                  size: int | None = None, what: str = "value") -> Value:
+    """Turn a spec value (number, list or ``$name``) into a :class:`Value`.
+
+    Raises a located :class:`SpecError` for unknown parameters and wrong sizes.
+    """
+    if isinstance(raw, str):
+        name = raw[1:]
+        if name not in params.items:
+            raise SpecError(smap.issue(path, f"unknown parameter '${name}'"
+                                       + did_you_mean(name, params.items)))
+        val = Value(np.zeros(0), params.items[name])
+    else:
+        val = Value(np.atleast_1d(np.asarray(raw, dtype=float)))
+    if size is not None and val.size != size:
+        src = f" (parameter '{raw}')" if isinstance(raw, str) else ""
+        raise SpecError(smap.issue(path, f"{what} must have {size} entries to match the node's "
+                                   f"dimension, found {val.size}{src}"))
+    return val
+
+
+POSE_SIZE = 7  # x, y, z, qw, qx, qy, qz
+UNIT_TOLERANCE = 1e-3  # hand-written quaternions (0.7071, ...); normalised where used
+
+
+def check_pose(name: str, pose: np.ndarray) -> None:
+    """A runtime goal pose: finite, its quaternion of unit length (ValueError)."""
+    if not np.all(np.isfinite(pose)):
+        raise ValueError(f"parameter '{name}' is a goal pose; {pose.tolist()} is not finite")
+    norm = float(np.linalg.norm(pose[3:7]))
+    if abs(norm - 1.0) > UNIT_TOLERANCE:
+        raise ValueError(f"parameter '{name}' is a goal pose whose quaternion "
+                         f"{pose[3:7].tolist()} is not of unit length (|q| = {norm:.6g})")
+
+
+def pose_rotation(quat: Any) -> Any:
+    """The rotation of quaternion (w, x, y, z), normalised (numbers, numpy or CasADi):
+    R = I + s [[-(y^2 + z^2), xy - wz, xz + wy], ...], s = 2 / |q|^2."""
+    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    rows = [[1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
+            [s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x)],
+            [s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y)]]
+    if isinstance(w, ca.SX | ca.MX):
+        return ca.vertcat(*[ca.horzcat(*r) for r in rows])
+    return np.array(rows, dtype=float)
+
+
+@dataclass(frozen=True)
+class PoseGoal:
+    """A goal fixed in a runtime pose parameter [x, y, z, qw, qx, qy, qz]: the point
+    p + R offset, or (``translate`` False) the direction R axis. Moving the pose moves
+    every goal given in it. The quaternion is normalised where it is used."""
+
+    param: Param
+    vector: np.ndarray
+    translate: bool
+    const: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def size(self) -> int:
+        return 3
+
+    def sx(self, P: Any) -> Any:
+        g = P[self.param.offset:self.param.offset + POSE_SIZE]
+        out = pose_rotation(g[3:7]) @ ca.DM(self.vector)
+        return g[0:3] + out if self.translate else out
+
+    def numeric(self, pvec: np.ndarray) -> np.ndarray:
+        g = np.asarray(pvec[self.param.offset:self.param.offset + POSE_SIZE], float)
+        out = pose_rotation(g[3:7]) @ self.vector
+        return g[0:3] + out if self.translate else out
+
+    def c_code(self, out: str, par: str) -> str:
+        """C statements that set ``double out[3]`` from the parameter pointer ``par``."""
+        g = f"({par} + {self.param.offset})"
+        v = [repr(float(x)) for x in self.vector]
+        w, x, y, z = (f"{g}[{i}]" for i in range(3, 7))
+        rows = [[f"1.0 - s * ({y} * {y} + {z} * {z})", f"s * ({x} * {y} - {w} * {z})",
+                 f"s * ({x} * {z} + {w} * {y})"],
+                [f"s * ({x} * {y} + {w} * {z})", f"1.0 - s * ({x} * {x} + {z} * {z})",
+                 f"s * ({y} * {z} - {w} * {x})"],
+                [f"s * ({x} * {z} - {w} * {y})", f"s * ({y} * {z} + {w} * {x})",
+                 f"1.0 - s * ({x} * {x} + {y} * {y})"]]
+        lines = [f"  {{ const double s = 2.0 / ({w} * {w} + {x} * {x} + {y} * {y} + {z} * {z});"]
+        for i in range(3):
+            base = f"{g}[{i}] + " if self.translate else ""
+            terms = " + ".join(f"({rows[i][j]}) * {v[j]}" for j in range(3))
+            lines.append(f"    {out}[{i}] = {base}{terms};")
+        return "\n".join(lines) + " }\n"
+
+
+def resolve_goal(raw, params: Params, smap: SourceMap, path: PathKey, size: int):
+    """A leaf's goal: a value (see :func:`resolve_value`) or a goal in a pose parameter
+    (``{pose: $name, offset: [...]}`` or ``{pose: $name, axis: [...]}``)."""
+    if not hasattr(raw, "pose"):
+        return resolve_value(raw, params, smap, path, size, "goal")
+    name = raw.pose[1:]
+    where = (*path, "pose")
+    if name not in params.items:
+        raise SpecError(smap.issue(where, f"unknown parameter '${name}'"
+                                   + did_you_mean(name, params.items)))
+    p = params.items[name]
+    issues = []
+    if p.size != POSE_SIZE:
+        issues.append(smap.issue(("parameters", name), f"'{name}' is a goal pose: 7 numbers "
+                                 f"[x, y, z, qw, qx, qy, qz], found {p.size}"))
+    else:
+        try:
+            check_pose(name, p.default)
+        except ValueError as exc:
+            issues.append(smap.issue(("parameters", name), str(exc)))
+    if size != 3:
+        issues.append(smap.issue(path, f"a goal in a pose is a 3-D point or direction; this "
+                                 f"leaf's node has dimension {size}"))
+    if issues:
+        raise SpecError(issues)
+    params.poses.add(name)
+    translate = raw.axis is None
+    vector = np.asarray(raw.axis if not translate else raw.offset or [0.0, 0.0, 0.0], float)
+    return PoseGoal(p, vector, translate)
