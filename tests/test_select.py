@@ -8,7 +8,7 @@ import numpy as np
 from conftest import tree_from_text
 from test_learn_train import DISAGREE as DISAGREE_TREE
 
-from treespec import select
+from treespec.apps import select
 from treespec.apps.rollout import rollout
 from treespec.learn.demos import save_demos_npz
 from treespec.tree.weights import Weights, load_weights
