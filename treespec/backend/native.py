@@ -178,13 +178,24 @@ def compile_shared(name: str, source: str, flags: tuple[str, ...]) -> Path:
     return lib
 
 
-def with_entry_points(source: str, fname: str, sizes: dict[str, int], nq: int, npar: int,
-                      nout: int) -> str:
-    """``source`` (which defines ``fname`` with CasADi's ABI and workspace ``sizes``)
-    plus the ``<fname>_one`` / ``<fname>_many`` entry points."""
-    return source + WRAPPER.format(fname=fname, sz_arg=sizes["arg"], sz_res=sizes["res"],
-                                   sz_iw=sizes["iw"], sz_w=sizes["w"], nq=nq, npar=npar,
-                                   nout=nout)
+def build_native(fname: str, source: str, sizes: dict[str, int], vector_loops: bool, dof: int,
+                 defaults: np.ndarray) -> NativeFunction:
+    """The library of a deployed policy's C (``source``, defining ``fname`` (q, params) ->
+    qd with CasADi's ABI and workspace ``sizes``), with the ``<fname>_one`` and
+    ``<fname>_many`` entry points, built (or reused from the cache) and bound.
+
+    ``vector_loops``: the source holds hand-written loops (learned and collision
+    leaves), which vectorise only at ``-O3`` with the machine's vector width (4x
+    here); the library is then built for, and cached on, the machine that calls it.
+    Raises :class:`NativeBuildError`.
+    """
+    npar = defaults.size
+    text = source + WRAPPER.format(fname=fname, sz_arg=sizes["arg"], sz_res=sizes["res"],
+                                   sz_iw=sizes["iw"], sz_w=sizes["w"], nq=dof, npar=npar,
+                                   nout=dof)
+    flags = ("-O3", "-march=native") if vector_loops else ("-O2",)
+    lib = compile_shared(fname, text, flags)
+    return NativeFunction(lib, fname, dof, npar, dof, defaults)
 
 
 class _Buffers:

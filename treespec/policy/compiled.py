@@ -19,7 +19,7 @@ import numpy as np
 from .._version import __version__
 from ..backend.blocks import compile_functions
 from ..backend.codegen import DeployedC, deployed_c, export_c
-from ..backend.native import NativeFunction, compile_shared, with_entry_points
+from ..backend.native import NativeFunction, build_native
 from ..errors import NativeBuildError, NonFiniteError, TreespecError, TreespecWarning, did_you_mean
 from ..spec import load_spec
 from ..tree.build import Tree, build_tree
@@ -43,51 +43,26 @@ class Policy:
     """
 
     def __init__(self, tree: Tree, functions: Mapping[str, ca.Function], manifest: dict,
-                 native: bool = True):
+                 native: NativeFunction | None = None, native_message: str | None = None,
+                 deployed: DeployedC | None = None):
         self.name, self.joint_names, self.params = tree.name, list(tree.robot.joint_names), \
             tree.params
         self.functions = functions
         self.manifest = manifest
         self.dof = len(self.joint_names)
         self._qshape = (self.dof,)
-        self._tree = tree  # the deployed C is generated from it when first needed
-        self._deployed: DeployedC | None = None
-        self.native_message: str | None = None
-        self._native = self._build_native() if native else None
+        self._tree = tree  # the deployed C is generated from it when first asked for
+        self._deployed = deployed
+        self._native = native
+        self.native_message = native_message
         self._maps: dict[int, ca.Function] = {}
 
-    # ------------------------------------------------------------ building
-    @classmethod
-    def from_tree(cls, tree, native: bool = True) -> Policy:
-        return cls(tree, compile_functions(tree), build_manifest(tree), native)
-
     def deployed_c(self) -> DeployedC:
-        """The deployed policy's C text (made once): what the export writes and the
+        """The deployed policy's C text (generated once): what the export writes and the
         native library is built from."""
         if self._deployed is None:
             self._deployed = deployed_c(self._tree)
         return self._deployed
-
-    def _build_native(self):
-        deployed = self.deployed_c()
-        fname = f"{self.name}_casadi_policy"
-        source = with_entry_points(deployed.text, fname, deployed.sizes, self.dof,
-                                   self.params.size, self.dof)
-        # the learned and collision leaves' loops vectorise only at -O3 with the machine's
-        # vector width (4x here); the library is built for, and cached on, that machine
-        flags = ("-O3", "-march=native") if deployed.native else ("-O2",)
-        try:
-            lib = compile_shared(fname, source, flags)
-        except NativeBuildError as exc:
-            self._slow(f"{exc}; the policy runs on CasADi's virtual machine instead (10-30x "
-                       "slower)")
-            return None
-        return NativeFunction(lib, fname, self.dof, self.params.size, self.dof,
-                              self.params.defaults)
-
-    def _slow(self, message: str) -> None:
-        self.native_message = message
-        warnings.warn(message, TreespecWarning, stacklevel=4)
 
     @property
     def backend(self) -> str:
@@ -306,6 +281,24 @@ def build_manifest(tree) -> dict:
     }
 
 
+def assemble(tree: Tree, native: bool = True) -> Policy:
+    """The policy of ``tree``: its CasADi Functions and, with ``native``, its deployed C
+    built by the back end (cached); a build that fails is one warning naming the cause,
+    and the policy then runs on CasADi's virtual machine."""
+    functions, manifest = compile_functions(tree), build_manifest(tree)
+    if not native:
+        return Policy(tree, functions, manifest)
+    deployed = deployed_c(tree)
+    try:
+        library = build_native(deployed.name + "_casadi_policy", deployed.text, deployed.sizes,
+                               deployed.native, tree.robot.dof, tree.params.defaults)
+    except NativeBuildError as exc:
+        message = f"{exc}; the policy runs on CasADi's virtual machine instead (10-30x slower)"
+        warnings.warn(message, TreespecWarning, stacklevel=4)
+        return Policy(tree, functions, manifest, None, message, deployed)
+    return Policy(tree, functions, manifest, library, None, deployed)
+
+
 def compile_policy(tree: Tree, weights: str | Path | None = None, native: bool = True,
                    check_spec: bool = True) -> Policy:
     """Compile ``tree`` into a callable :class:`Policy`.
@@ -316,16 +309,15 @@ def compile_policy(tree: Tree, weights: str | Path | None = None, native: bool =
     as the shapes fit. ``native``: call the policy through a compiled C library (built
     once and cached) when a C compiler is available.
     """
-    if weights is None:
-        return Policy.from_tree(tree, native=native)
-    tree = tree.copy()
-    loaded = load_weights(weights)
-    if not loaded.complete:
-        warnings.warn(f"{weights}: a checkpoint of training run {loaded.run} at epoch "
-                      f"{loaded.epoch}, which had not finished (its best weights so far)",
-                      TreespecWarning, stacklevel=3)
-    apply_weights(tree, loaded, weights, check_spec=check_spec)
-    return Policy.from_tree(tree, native=native)
+    if weights is not None:
+        tree = tree.copy()
+        loaded = load_weights(weights)
+        if not loaded.complete:
+            warnings.warn(f"{weights}: a checkpoint of training run {loaded.run} at epoch "
+                          f"{loaded.epoch}, which had not finished (its best weights so far)",
+                          TreespecWarning, stacklevel=3)
+        apply_weights(tree, loaded, weights, check_spec=check_spec)
+    return assemble(tree, native)
 
 
 @dataclass
@@ -353,6 +345,6 @@ def load(path: str | Path) -> CompilableTree:
 def load_policy(directory: str | Path, native: bool = True) -> Policy:
     """Load a policy written by :meth:`Policy.save`: checked, then rebuilt from its data."""
     tree, manifest = read_saved(directory)
-    policy = Policy.from_tree(tree, native=native)
+    policy = assemble(tree, native)
     cross_check(Path(directory), manifest, policy)
     return policy
