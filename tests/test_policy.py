@@ -62,6 +62,16 @@ def test_bad_parameters_are_clear_errors(policy):
         policy(np.zeros(7), targte=[0, 0, 0])
     with pytest.raises(TreespecError, match="'target' has size 3, got 2"):
         policy(np.zeros(7), target=[0, 0])
+    with pytest.raises(TreespecError, match="'target' must be numbers"):
+        policy(np.zeros(7), target=["a", "b", "c"])
+    Q = np.zeros((5, 7))  # the batch's parameters go through the same checks
+    with pytest.raises(TreespecError, match="unknown parameter 'targte'"):
+        policy.batch(Q, targte=np.zeros((5, 3)))
+    with pytest.raises(TreespecError, match=r"'target' per state must have shape \(5, 3\); "
+                                            r"got \(4, 3\)"):
+        policy.batch(Q, target=np.zeros((4, 3)))
+    with pytest.raises(TreespecError, match="'target' has size 3, got 2"):
+        policy.batch(Q, target=[0, 0])
 
 
 def test_terms_and_leaves_sum_to_root(tree, policy, rng):

@@ -104,7 +104,11 @@ def test_a_bad_runtime_goal_pose_is_refused(case, runner, tmp_path):
     bad = RUNTIME_BAD[case]
     with pytest.raises(TreespecError, match="goal"):
         policy(Q, goal=bad)
-    assert np.isfinite(policy(Q, goal=[0.5, 0.2, 0.3, 0.0, 0.0, 1.0, 0.0])).all()
+    good = [0.5, 0.2, 0.3, 0.0, 0.0, 1.0, 0.0]
+    assert np.isfinite(policy(Q, goal=good)).all()
+    if len(bad) == 7:  # per state in a batch: every row is checked
+        with pytest.raises(TreespecError, match="goal"):
+            policy.batch(np.tile(Q, (3, 1)), goal=np.array([good, bad, good]))
     spec = tmp_path / "pose.yaml"
     spec.write_text(SPEC)
     value = ",".join(str(x) for x in bad)

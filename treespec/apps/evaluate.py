@@ -67,12 +67,10 @@ def parse_params(values: list[str], layout) -> dict[str, list[float]]:
             raise TreespecError(f"--param {v!r}: values must be numbers") from None
         if not all(np.isfinite(out[name])):
             raise TreespecError(f"--param {v!r}: values must be finite")
-        if len(out[name]) != layout.items[name].size:
-            raise TreespecError(f"--param {name}: expected {layout.items[name].size} values")
         try:
-            layout.pack({name: out[name]})  # its own checks (a goal pose's quaternion)
-        except ValueError as exc:
-            raise TreespecError(f"--param {v!r}: {exc}") from None
+            layout.pack({name: out[name]})  # the parameters' own checks: size, a goal pose
+        except TreespecError as exc:
+            raise TreespecError(f"--param {v!r}: {exc.issues[0].message}") from None
     return out
 
 

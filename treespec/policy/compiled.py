@@ -70,14 +70,7 @@ class Policy:
 
     # ------------------------------------------------------------- calling
     def _pvec(self, params: dict) -> np.ndarray:
-        if not params:
-            return self.params.defaults
-        try:
-            return self.params.pack(params)
-        except KeyError as exc:
-            raise TreespecError(str(exc.args[0])) from None
-        except ValueError as exc:
-            raise TreespecError(str(exc)) from None
+        return self.params.pack(params) if params else self.params.defaults
 
     def _as_q(self, q) -> np.ndarray:
         """q as a float array of shape (dof,), or a TreespecError saying what it is."""
@@ -159,7 +152,7 @@ class Policy:
         n = Q.shape[0]
         if n == 0:
             return np.zeros((0, self.dof)), None
-        P = self._batch_params(n, params)
+        P = self.params.pack(params, states=n) if params else self.params.defaults
         if self._native is not None:
             return self._native.many(Q, P)
         f = self._maps.get(n)
@@ -184,26 +177,6 @@ class Policy:
             raise TreespecError(f"Q must have shape (N, {self.dof}), one row per state and "
                                 f"one column per joint; got shape {arr.shape}")
         return arr
-
-    def _batch_params(self, n: int, params: dict) -> np.ndarray:
-        per_state = {k: v for k, v in params.items() if np.ndim(v) == 2}
-        base = self._pvec({k: v for k, v in params.items() if k not in per_state})
-        if not per_state:
-            return base
-        P = np.tile(base, (n, 1))
-        for k, v in per_state.items():
-            item = self.params.items.get(k)
-            if item is None:
-                raise TreespecError(f"unknown parameter '{k}'" + did_you_mean(k, self.params.items))
-            try:
-                arr = np.asarray(v, dtype=float)
-            except (TypeError, ValueError):
-                raise TreespecError(f"parameter '{k}' must be numbers") from None
-            if arr.shape != (n, item.size):
-                raise TreespecError(f"parameter '{k}' per state must have shape ({n}, "
-                                    f"{item.size}); got {arr.shape}")
-            P[:, item.offset:item.offset + item.size] = arr
-        return P
 
     def _call(self, role: str, q, params: dict):
         if role not in self.functions:

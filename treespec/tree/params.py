@@ -12,7 +12,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..errors import SpecError, did_you_mean
+from ..errors import SpecError, TreespecError, did_you_mean
 from ..spec.source import PathKey, SourceMap
 
 
@@ -39,24 +39,55 @@ class Params:
         self.defaults = np.concatenate([p.default for p in self.items.values()]) \
             if self.items else np.zeros(0)
 
-    def pack(self, overrides: dict[str, object] | None = None) -> np.ndarray:
-        """The parameter vector with ``overrides`` (name -> value) applied."""
+    def pack(self, overrides: dict[str, object] | None = None,
+             states: int | None = None) -> np.ndarray:
+        """The parameter vector (size,) with ``overrides`` (name -> value) applied.
+
+        With ``states`` = N a value may also be given per state, shape (N, size); the
+        result is then (N, size). The one check of runtime parameters: an unknown name,
+        a value that is not numbers or of the wrong size or shape, and a goal pose that
+        is not finite or whose quaternion is not of unit length raise
+        :class:`~treespec.errors.TreespecError` saying which.
+        """
         vec = self.defaults.copy()
+        per_state: dict[str, np.ndarray] = {}
         for name, value in (overrides or {}).items():
-            if name not in self.items:
-                raise KeyError(f"unknown parameter '{name}'" + did_you_mean(name, self.items))
-            p = self.items[name]
-            arr = np.asarray(value, dtype=float)
-            if arr.ndim > 1:
-                raise ValueError(f"parameter '{name}' is a vector of size {p.size}, got an "
-                                 f"array of shape {arr.shape}")
-            arr = arr.ravel()
-            if arr.size != p.size:
-                raise ValueError(f"parameter '{name}' has size {p.size}, got {arr.size}")
+            p = self.items.get(name)
+            if p is None:
+                raise TreespecError(f"unknown parameter '{name}'" + did_you_mean(name, self.items))
+            try:
+                arr = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                raise TreespecError(f"parameter '{name}' must be numbers") from None
+            if states is not None and arr.ndim == 2:
+                if arr.shape != (states, p.size):
+                    raise TreespecError(f"parameter '{name}' per state must have shape "
+                                        f"({states}, {p.size}); got {arr.shape}")
+                rows = arr
+            elif arr.ndim > 1:
+                raise TreespecError(f"parameter '{name}' is a vector of size {p.size}, got an "
+                                    f"array of shape {arr.shape}")
+            elif arr.size != p.size:
+                raise TreespecError(f"parameter '{name}' has size {p.size}, got {arr.size}")
+            else:
+                rows = arr.reshape(1, -1)
             if name in self.poses:
-                check_pose(name, arr)
-            vec[p.offset:p.offset + p.size] = arr
-        return vec
+                for row in rows:
+                    try:
+                        check_pose(name, row)
+                    except ValueError as exc:
+                        raise TreespecError(str(exc)) from None
+            if rows is arr:
+                per_state[name] = arr
+            else:
+                vec[p.offset:p.offset + p.size] = rows[0]
+        if not per_state or states is None:
+            return vec
+        P = np.tile(vec, (states, 1))
+        for name, arr in per_state.items():
+            p = self.items[name]
+            P[:, p.offset:p.offset + p.size] = arr
+        return P
 
     def layout(self) -> list[dict]:
         return [{"name": p.name, "offset": p.offset, "size": p.size,
