@@ -30,7 +30,7 @@ from _report import markers, write_block
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_TOLERANCE = 0.01
-METRICS = ("dtw", "frechet", "swept_area", "final_distance")  # treespec.apps.lasa.curve_metrics
+METRICS = ("dtw", "dtw_n", "frechet", "swept_area", "final_distance")  # lasa.curve_metrics
 REPORT = "bench_lasa"  # the marked block of docs/results-lasa.md this script rewrites
 
 
@@ -59,22 +59,22 @@ def train_shape(tree, shape, mode, epochs, seed, keep=None, compile=None):
 
 
 def score(policy, shape, which):
-    """Curve metrics of the rollout from each start in ``which``, with the demonstration's dt
-    and duration; the rollout goes on to twice the duration to tell slow from stuck."""
-    from treespec.apps.lasa import curve_metrics
-    from treespec.apps.rollout import rollout
+    """Curve metrics of the protocol's rollout from each start in ``which`` (its step and
+    the demonstration's duration); the rollout goes on to twice the duration to tell slow
+    from stuck."""
+    from treespec.apps.lasa import curve_metrics, rollout_shape
 
     rows = []
     for i in which:
-        dt = float(np.mean(np.diff(shape.t[i])))
         n = len(shape.x[i])
         with np.errstate(all="ignore"):
-            traj = rollout(policy, shape.x[i][0], 2 * shape.t[i][-1], dt)
-        row = curve_metrics(shape.x[i], traj[:n]) if np.isfinite(traj[:n]).all() else \
-            {k: float("nan") for k in METRICS}
-        dist = np.linalg.norm(traj, axis=1)
+            traj = rollout_shape(policy, shape, i, factor=2.0)
+        row = curve_metrics(shape.x[i], traj[:n], shape.goal) \
+            if np.isfinite(traj[:n]).all() else {k: float("nan") for k in METRICS}
+        dist = np.linalg.norm(traj - shape.goal, axis=1)
         inside = np.nonzero(dist <= GOAL_TOLERANCE)[0]
         row["reached"] = bool(dist[n - 1] <= GOAL_TOLERANCE)  # False for NaN
+        row["reached_125"] = bool(dist[int(round(1.25 * (n - 1)))] <= GOAL_TOLERANCE)
         row["reached_2x"] = bool(dist[-1] <= GOAL_TOLERANCE)
         row["finite"] = bool(np.isfinite(traj).all())
         row["reach_time"] = float(inside[0] / (n - 1)) if len(inside) else float("nan")
@@ -88,6 +88,7 @@ def summarize(rows, entry: dict) -> dict:
     for k in METRICS:
         entry[k] = float(np.mean([r[k] for r in rows]))
     entry["not_reaching"] = int(sum(not r["reached"] for r in rows))
+    entry["not_reaching_125"] = int(sum(not r["reached_125"] for r in rows))
     entry["not_reaching_2x"] = int(sum(not r["reached_2x"] for r in rows))
     entry["diverged"] = int(sum(not r["finite"] for r in rows))
     times = [r["reach_time"] for r in rows if np.isfinite(r["reach_time"])]
@@ -103,9 +104,9 @@ MODELS = {"end_to_end": (None, "end_to_end"),
           "joint_space": (None, "joint_space")}
 
 
-def models(names=tuple(MODELS)) -> dict:
+def models(names=tuple(MODELS), goal=None) -> dict:
     """{row name: tree} of the compared models: tasks/lasa.yaml, with the learned leaf's
-    potential replaced where MODELS says."""
+    potential replaced where MODELS says, and its goal by ``goal`` when given."""
     import yaml
 
     from treespec import build_tree
@@ -116,23 +117,29 @@ def models(names=tuple(MODELS)) -> dict:
     out = {}
     for name in names:
         potential = MODELS[name][0]
-        if potential is None:
+        if potential is None and goal is None:
             out[name] = compilable(build_tree(load_spec_text(text, str(SPEC), SPEC.parent)))
             continue
         data = yaml.safe_load(text)
-        data["leaves"]["flow"]["potential"] = potential
+        if potential is not None:
+            data["leaves"]["flow"]["potential"] = potential
+        if goal is not None:
+            data["leaves"]["flow"]["goal"] = [float(g) for g in goal]
         out[name] = compilable(build_tree(load_spec_text(
-            yaml.safe_dump(data), f"{SPEC} ({potential})", SPEC.parent)))
+            yaml.safe_dump(data), f"{SPEC} ({potential or 'soft'}, goal {goal})", SPEC.parent)))
     return out
 
 
 def evaluate_shape(trees: dict, name, epochs, loo=False, seed=0, compile=None,
-                   every_demo=True) -> list[dict]:
+                   every_demo=True, protocol="treespec") -> list[dict]:
     """Rows of one shape: per model of ``trees`` (see :func:`models`), the policy trained
-    on all demonstrations (``every_demo``) and the leave-one-out variant (``loo``)."""
+    on all demonstrations (``every_demo``) and the leave-one-out variant (``loo``), with
+    the data, rollouts and metrics of ``protocol`` (treespec.apps.lasa)."""
     from treespec.apps.lasa import load_shape, velocity_rmse
 
-    shape = load_shape(name)
+    shape = load_shape(name, protocol)
+    if np.any(shape.goal != 0.0):  # the reference protocol: the goal where the data end
+        trees = models(list(trees), goal=shape.goal)
     every = range(len(shape.x))
     out = []
     for label, tree in trees.items():
@@ -140,7 +147,8 @@ def evaluate_shape(trees: dict, name, epochs, loo=False, seed=0, compile=None,
         if every_demo:
             policy, seconds = train_shape(tree, shape, mode, epochs, seed, compile=compile)
             entry = {"shape": name, "mode": label, "variant": "all", "train_seconds": seconds,
-                     "velocity_rmse": velocity_rmse(policy, shape)}
+                     "velocity_rmse": velocity_rmse(policy, shape), "seed": seed,
+                     "protocol": protocol}
             out.append(summarize(score(policy, shape, every), entry))
             if label == "end_to_end":
                 out[-1]["_policy"] = policy
@@ -275,6 +283,93 @@ arrival within {GOAL_TOLERANCE}, as a fraction of the demonstration's duration.
                        "Results: the LASA handwriting benchmark")
 
 
+# The reference method (Euclideanizing Flows, Rana et al. 2020) in its own protocol, with
+# its code's defaults (10 coupling layers x 200 features, length-scale 0.45, Adam 1e-4, full
+# batch, SmoothL1), stopped at 480 s (about 2,500 of its 5,000 epochs, 2 threads) on these
+# machines, as measured for issue 16: DTW/N, swept error area, velocity RMSE, mean final
+# distance, rollouts farther than 0.01 from the goal at the demonstration's duration.
+REFERENCE = {
+    "Angle": (0.0340, 0.0573, 0.148, 0.022, 4), "GShape": (0.0272, 0.0703, 0.066, 0.015, 3),
+    "Sine": (0.0422, 0.0752, 0.087, 0.128, 7), "WShape": (0.0338, 0.0777, 0.162, 0.045, 5),
+    "Worm": (0.0159, 0.0305, 0.059, 0.009, 2), "NShape": (0.0310, 0.0826, 0.082, 0.014, 4),
+}
+REFERENCE_SECONDS = 480.0
+REPORT_REFERENCE = "bench_lasa_reference"
+
+
+def reference_table(results) -> str:
+    """One row per shape (means over the seeds of its ``end_to_end`` rows, the DTW/N's
+    spread as min-max), the reference's figures beside treespec's where they exist."""
+    head = ("| shape | treespec DTW/N | reference DTW/N | ratio | DTW/N min-max over seeds | "
+            "swept area (ref.) | velocity RMSE (ref.) | final distance (ref.) | "
+            "> 0.01 at 1x (ref.) | > 0.01 at 1.25x | train s | seeds |")
+    lines = [head, "|" + "---|" * 12]
+    ratios = []
+    by_shape: dict[str, list[dict]] = {}
+    for r in results:
+        if r["mode"] == "end_to_end" and r["variant"] == "all":
+            by_shape.setdefault(r["shape"], []).append(r)
+    for shape, rows in by_shape.items():
+        ref = REFERENCE.get(shape)
+        mean = {k: float(np.mean([r[k] for r in rows])) for k in
+                ("dtw_n", "swept_area", "velocity_rmse", "final_distance", "train_seconds")}
+        dtws = [r["dtw_n"] for r in rows]
+        far, far125 = sum(r["not_reaching"] for r in rows), sum(r["not_reaching_125"] for r in rows)
+        total = 7 * len(rows)
+        ref_dtw = f"{ref[0]:.4f}" if ref else "-"
+        ratio = f"{mean['dtw_n'] / ref[0]:.2f}" if ref else "-"
+        ref_far = f" ({ref[4]} of 7)" if ref else ""
+        if ref:
+            ratios.append(mean["dtw_n"] / ref[0])
+
+        def pair(value, k, ref=ref):
+            return f"{value:.4g} ({ref[k]:.4g})" if ref else f"{value:.4g}"
+
+        lines.append(
+            f"| {shape} | {mean['dtw_n']:.4f} | {ref_dtw} | {ratio} | "
+            f"{min(dtws):.4f}-{max(dtws):.4f} | {pair(mean['swept_area'], 1)} | "
+            f"{pair(mean['velocity_rmse'], 2)} | {pair(mean['final_distance'], 3)} | "
+            f"{far} of {total}{ref_far} | {far125} of {total} | "
+            f"{mean['train_seconds']:.1f} | {len(rows)} |")
+    if ratios:
+        lines.append(f"| **the {len(ratios)} shapes with reference figures** | | | "
+                     f"median {np.median(ratios):.2f}, at most 1 on {sum(x <= 1 for x in ratios)}"
+                     " | | | | | | | | |")
+    return "\n".join(lines) + "\n"
+
+
+def write_reference(results, seconds, epochs, out: Path = ROOT / "docs", merge: bool = False,
+                    command: str = "") -> Path:
+    """The reference protocol's table into ``out``/results-lasa.md (its own marked block;
+    rows kept in results_lasa_reference.json, merged by shape and seed with ``merge``)."""
+    clean = [{k: v for k, v in r.items() if k != "_policy"} for r in results]
+    store = out / "results_lasa_reference.json"
+    if merge and store.exists():
+        key = lambda r: (r["shape"], r["mode"], r["variant"], r["seed"])  # noqa: E731
+        rows = {key(r): r for r in json.loads(store.read_text())} | {key(r): r for r in clean}
+        clean = sorted(rows.values(), key=lambda r: (r["shape"], r["seed"]))
+    store.write_text(json.dumps(clean, indent=1) + "\n")
+    import torch
+
+    command = command or f"python benchmarks/bench_lasa.py --protocol reference --epochs {epochs}"
+    block = f"""`{command}` on {platform.machine()}, {os.cpu_count()} cores
+(torch with {torch.get_num_threads()} threads), {time.strftime('%Y-%m-%d')}, load average
+{os.getloadavg()[0]:.1f}; {seconds / 60:.1f} min for this run.
+The reference protocol (treespec.apps.lasa, `protocol="reference"`): the data as
+Euclideanizing Flows prepares them (235 points per demonstration, each axis min-max scaled
+into [-0.5, 0.5], the goal where they end), Euler rollouts at the data's step from each
+demonstration's first point, DTW divided by the number of points. treespec: the
+`end_to_end` learned leaf of tasks/lasa.yaml with its goal at the shape's, {epochs} epochs,
+each row the mean over its seeds. The reference: its code's defaults stopped at
+{REFERENCE_SECONDS:.0f} s (about 2,500 epochs), measured on these machines (issue 16).
+"> 0.01" columns count rollouts (of 7 per seed) farther than {GOAL_TOLERANCE} from the goal
+at the demonstration's duration and at 1.25 times it.
+
+{reference_table(clean)}"""
+    return write_block(out / "results-lasa.md", REPORT_REFERENCE, block,
+                       "Results: the LASA handwriting benchmark")
+
+
 def main() -> None:
     import torch
 
@@ -291,9 +386,16 @@ def main() -> None:
                         "run's (results_lasa.json) instead of replacing them")
     parser.add_argument("--after", default="", help="only the shapes after this one "
                         "(resume a run)")
-    parser.add_argument("--models", default=",".join(MODELS),
-                        help=f"comma-separated, of {', '.join(MODELS)}")
+    parser.add_argument("--models", default=None,
+                        help=f"comma-separated, of {', '.join(MODELS)} (default: all; "
+                        "end_to_end in the reference protocol)")
+    parser.add_argument("--protocol", choices=("treespec", "reference"), default="treespec",
+                        help="treespec's preprocessing and metrics, or the reference "
+                        "method's (treespec.apps.lasa)")
+    parser.add_argument("--seeds", type=int, default=1, help="training seeds per shape")
     args = parser.parse_args()
+    if args.models is None:
+        args.models = "end_to_end" if args.protocol == "reference" else ",".join(MODELS)
     unknown = sorted(set(args.models.split(",")) - set(MODELS))
     if unknown:
         parser.error(f"unknown model {', '.join(unknown)}; known: {', '.join(MODELS)}")
@@ -304,14 +406,20 @@ def main() -> None:
     t0 = time.perf_counter()
     results = []
     for name in names:
-        rows = evaluate_shape(trees, name, args.epochs, args.loo or args.loo_only,
-                              every_demo=not args.loo_only)
-        for r in rows:
-            print(json.dumps({k: v for k, v in r.items() if k != "_policy"}), flush=True)
-        results += rows
+        for seed in range(args.seeds):
+            rows = evaluate_shape(trees, name, args.epochs, args.loo or args.loo_only,
+                                  seed=seed, every_demo=not args.loo_only,
+                                  protocol=args.protocol)
+            for r in rows:
+                print(json.dumps({k: v for k, v in r.items() if k != "_policy"}), flush=True)
+            results += rows
     command = "python benchmarks/bench_lasa.py " + " ".join(sys.argv[1:])
-    md = write(results, time.perf_counter() - t0, args.epochs,
-               merge=args.merge or args.loo_only, command=command)
+    if args.protocol == "reference":
+        md = write_reference(results, time.perf_counter() - t0, args.epochs, merge=args.merge,
+                             command=command)
+    else:
+        md = write(results, time.perf_counter() - t0, args.epochs,
+                   merge=args.merge or args.loo_only, command=command)
     print(f"wrote {md}")
 
 

@@ -13,11 +13,15 @@ pytest.importorskip("similaritymeasures")
 
 from treespec.apps.lasa import (  # noqa: E402
     DOWNSAMPLE,
+    REF_CUT_END,
+    REF_CUT_START,
     TRIM,
     curve_metrics,
     load_shape,
     preprocess,
     raw_shape,
+    reference_window,
+    rollout_shape,
     shape_names,
     swept_error_area,
 )
@@ -49,6 +53,85 @@ def test_preprocess_scales_each_dimension_and_keeps_the_origin():
     allx = np.concatenate(shape.x)
     assert np.allclose(np.abs(allx).max(axis=0), 0.5)
     assert np.all(shape.scale > 0)
+
+
+def _line(start, goal, n=1000, dt=0.01, rest=0):
+    """A recording of a straight line at constant speed from ``start`` to ``goal``, resting
+    at ``start`` for ``rest`` samples first."""
+    s = np.concatenate([np.zeros(rest), np.linspace(0.0, 1.0, n - rest)])
+    x = np.asarray(start, float) + s[:, None] * (np.asarray(goal, float) - start)
+    return np.arange(n) * dt, x
+
+
+def test_reference_protocol_on_straight_lines():
+    """Lines are kept exactly by Savitzky-Golay (order 3), so every number is known:
+    1000 samples -> 250 -> 235 points, the step 4 x 0.0125 rounded to 0.05 s, each axis
+    min-max scaled jointly into [-0.5, 0.5], every demonstration ending at the one goal,
+    forward-difference velocities with a zero at each end."""
+    goal = np.array([30.0, -10.0])
+    starts = [[-20.0, 40.0], [-10.0, 60.0], [0.0, 35.0]]
+    raw = [_line(s0, goal, dt=0.0125) for s0 in starts]
+    shape = preprocess(raw, "lines", protocol="reference")
+    assert reference_window(250) == 41 and shape.dt == 0.05 and shape.protocol == "reference"
+    n = 250 - REF_CUT_START - REF_CUT_END
+    assert [len(x) for x in shape.x] == [n] * 3 and [len(t) for t in shape.t] == [n] * 3
+    X = np.concatenate(shape.x)
+    assert np.allclose(X.min(axis=0), -0.5, atol=1e-12)
+    assert np.allclose(X.max(axis=0), 0.5, atol=1e-12)
+    # the goal in the scaled frame: the common end's place in each axis' range, minus 0.5
+    cut = [x[::DOWNSAMPLE][REF_CUT_START:250 - REF_CUT_END] for _, x in raw]
+    shifted = np.concatenate([c - c[-1] for c in cut])
+    lo, hi = shifted.min(axis=0), shifted.max(axis=0)
+    assert np.allclose(shape.goal, (0.0 - lo) / (hi - lo) - 0.5, atol=1e-12)
+    assert np.allclose(shape.goal, [0.5, -0.5])  # every start left of and above its end
+    for x, v in zip(shape.x, shape.v, strict=True):
+        assert np.allclose(x[-1], shape.goal, atol=1e-12)
+        assert np.allclose(v[:-1], np.diff(x, axis=0) / 0.05, atol=1e-9)
+        assert np.array_equal(v[-1], [0.0, 0.0])
+        assert np.allclose(np.diff(x, axis=0), np.diff(x, axis=0)[0], atol=1e-12)  # a line
+
+
+def test_reference_protocol_trims_a_slow_start():
+    """A demonstration that rests for its first 200 samples (50 downsampled points) loses
+    the points that do not move, but keeps the last one before it moves."""
+    raw = [_line([0.0, 0.0], [10.0, 5.0], dt=0.01, rest=200), _line([2.0, 8.0], [10.0, 5.0])]
+    shape = preprocess(raw, "rest", protocol="reference")
+    kept = len(shape.x[0])
+    assert len(shape.x[1]) == 235 and 180 <= kept < 235 - 30
+    assert np.linalg.norm(shape.x[0][1] - shape.x[0][0]) > 1e-3  # no resting point kept
+
+
+def test_per_point_dtw_of_a_shifted_curve_is_the_shift():
+    """A line shifted across itself: no warping pairs points closer than the shift, and
+    the diagonal path pairs every point at it."""
+    s = np.linspace(0.0, 1.0, 50)
+    demo = np.stack([s, np.zeros(50)], axis=1)
+    m = curve_metrics(demo, demo + [0.0, 0.03], goal=[1.0, 0.0])
+    assert m["dtw_n"] == pytest.approx(0.03, rel=1e-9) and m["dtw"] == pytest.approx(1.5)
+    assert m["final_distance"] == pytest.approx(0.03)
+
+
+def test_reference_rollouts_are_euler_at_the_protocols_step():
+    """The protocol's rollout of an attractor's field from a demonstration's first point: Euler
+    at shape.dt, one point per demonstration point (1.25x: a quarter more)."""
+    from treespec.policy import compile_policy
+    from treespec.spec import load_spec_text
+    from treespec.tree import build_tree
+
+    shape = load_shape("Angle", "reference")
+    goal = ", ".join(repr(float(g)) for g in shape.goal)
+    tree = build_tree(load_spec_text(
+        "treespec: 1\nname: pull\nrobot: {dof: 2}\nroot: {regularization: 0.0}\nleaves:\n"
+        f"  a: {{node: root, type: attractor, goal: [{goal}], gain: 1.0, metric: 1.0}}\n",
+        "pull.yaml"))
+    policy = compile_policy(tree, native=False)
+    traj = rollout_shape(policy, shape, 2, factor=1.25)
+    n = len(shape.x[2])
+    assert traj.shape == (int(round(1.25 * (n - 1))) + 1, 2)
+    x = shape.x[2][0]
+    for k in range(3):
+        assert np.allclose(traj[k], x, atol=1e-12)
+        x = x + shape.dt * policy(x)
 
 
 def test_curve_metrics_on_known_curves():
@@ -103,6 +186,38 @@ def test_reduced_lasa_run(tmp_path):
     text = path.read_text()
     assert text.startswith("# LASA\n\nanalysis kept\n") and text.count(bench_lasa.BEGIN) == 1
     assert text.count("| Line |") == 5 and text.count("| Angle |") == 3
+
+
+def test_reduced_reference_protocol_run(tmp_path):
+    """Two shapes in the reference protocol, two seeds of one: the learned leaf's goal is
+    the shape's (not the origin), and the table puts the reference's figures beside."""
+    import bench_lasa
+
+    from treespec.apps.lasa import load_shape
+
+    trees = bench_lasa.models(["end_to_end"])
+    results = []
+    for name, seeds in (("Angle", (0, 1)), ("Line", (0,))):
+        for seed in seeds:
+            results += bench_lasa.evaluate_shape(trees, name, epochs=2, seed=seed,
+                                                 compile=False, protocol="reference")
+    assert [(r["shape"], r["seed"], r["protocol"]) for r in results] == [
+        ("Angle", 0, "reference"), ("Angle", 1, "reference"), ("Line", 0, "reference")]
+    goal = load_shape("Angle", "reference").goal
+    assert np.abs(goal).max() > 0.1
+    policy = results[0]["_policy"]  # at rest at the shape's goal, not at the origin
+    assert np.abs(policy(goal)).max() <= 1e-9 < np.abs(policy(np.zeros(2))).max()
+    for r in results:
+        assert r["dtw_n"] == pytest.approx(r["dtw"] / 235, rel=0.01)
+        assert 0 <= r["not_reaching_2x"] <= r["not_reaching_125"] + 7 and r["diverged"] == 0
+    md = tmp_path / "results-lasa.md"
+    md.write_text("# LASA\n\nkept\n")
+    text = bench_lasa.write_reference(results, 1.0, 2, tmp_path).read_text()
+    assert text.startswith("# LASA\n\nkept\n")
+    angle = next(line for line in text.splitlines() if line.startswith("| Angle |"))
+    assert "| 0.0340 |" in angle and angle.endswith("| 2 |")
+    line = next(line for line in text.splitlines() if line.startswith("| Line |"))
+    assert "| - | - |" in line and line.endswith("| 1 |")
 
 
 def test_merge_replaces_redone_rows_and_sorts():

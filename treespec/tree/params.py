@@ -151,17 +151,43 @@ def check_pose(name: str, pose: np.ndarray) -> None:
                          f"{pose[3:7].tolist()} is not of unit length (|q| = {norm:.6g})")
 
 
-def pose_rotation(quat: Any) -> Any:
-    """The rotation of quaternion (w, x, y, z), normalised (numbers, numpy or CasADi):
-    R = I + s [[-(y^2 + z^2), xy - wz, xz + wy], ...], s = 2 / |q|^2."""
-    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
-    s = 2.0 / (w * w + x * x + y * y + z * z)
-    rows = [[1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
+def _rotation_rows(w: Any, x: Any, y: Any, z: Any, s: Any) -> list[list[Any]]:
+    """R = I + s [[-(y^2 + z^2), xy - wz, xz + wy], ...] for s = 2 / |q|^2, in any
+    arithmetic (numbers, CasADi, :class:`_C` text)."""
+    return [[1 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
             [s * (x * y + w * z), 1 - s * (x * x + z * z), s * (y * z - w * x)],
             [s * (x * z - w * y), s * (y * z + w * x), 1 - s * (x * x + y * y)]]
+
+
+def pose_rotation(quat: Any) -> Any:
+    """The rotation of quaternion (w, x, y, z), normalised (numbers, numpy or CasADi)."""
+    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    rows = _rotation_rows(w, x, y, z, 2.0 / (w * w + x * x + y * y + z * z))
     if isinstance(w, ca.SX | ca.MX):
         return ca.vertcat(*[ca.horzcat(*r) for r in rows])
     return np.array(rows, dtype=float)
+
+
+class _C:
+    """A C expression built by Python arithmetic, so that one formula writes C too."""
+
+    def __init__(self, text: str):
+        self.text = text
+
+    @staticmethod
+    def of(v: Any) -> str:
+        return v.text if isinstance(v, _C) else repr(float(v))
+
+    def _op(self, op: str, other: Any, swap: bool = False) -> _C:
+        a, b = (self.of(other), self.text) if swap else (self.text, self.of(other))
+        return _C(f"({a} {op} {b})")
+
+    def __add__(self, o: Any) -> _C: return self._op("+", o)
+    def __radd__(self, o: Any) -> _C: return self._op("+", o, True)
+    def __sub__(self, o: Any) -> _C: return self._op("-", o)
+    def __rsub__(self, o: Any) -> _C: return self._op("-", o, True)
+    def __mul__(self, o: Any) -> _C: return self._op("*", o)
+    def __rmul__(self, o: Any) -> _C: return self._op("*", o, True)
 
 
 @dataclass(frozen=True)
@@ -190,21 +216,16 @@ class PoseGoal:
         return g[0:3] + out if self.translate else out
 
     def c_code(self, out: str, par: str) -> str:
-        """C statements that set ``double out[3]`` from the parameter pointer ``par``."""
-        g = f"({par} + {self.param.offset})"
-        v = [repr(float(x)) for x in self.vector]
-        w, x, y, z = (f"{g}[{i}]" for i in range(3, 7))
-        rows = [[f"1.0 - s * ({y} * {y} + {z} * {z})", f"s * ({x} * {y} - {w} * {z})",
-                 f"s * ({x} * {z} + {w} * {y})"],
-                [f"s * ({x} * {y} + {w} * {z})", f"1.0 - s * ({x} * {x} + {z} * {z})",
-                 f"s * ({y} * {z} - {w} * {x})"],
-                [f"s * ({x} * {z} - {w} * {y})", f"s * ({y} * {z} + {w} * {x})",
-                 f"1.0 - s * ({x} * {x} + {y} * {y})"]]
-        lines = [f"  {{ const double s = 2.0 / ({w} * {w} + {x} * {x} + {y} * {y} + {z} * {z});"]
+        """C statements that set ``double out[3]`` from the parameter pointer ``par``
+        (the rotation of :func:`pose_rotation`, written as C)."""
+        g = [_C(f"{par}[{self.param.offset + i}]") for i in range(POSE_SIZE)]
+        w, x, y, z = g[3:7]
+        rows = _rotation_rows(w, x, y, z, _C("s"))
+        lines = [f"  {{ const double s = 2.0 / {(w * w + x * x + y * y + z * z).text};"]
         for i in range(3):
-            base = f"{g}[{i}] + " if self.translate else ""
-            terms = " + ".join(f"({rows[i][j]}) * {v[j]}" for j in range(3))
-            lines.append(f"    {out}[{i}] = {base}{terms};")
+            value = sum((rows[i][j] * float(self.vector[j]) for j in range(3)),
+                        start=g[i] if self.translate else _C("0.0"))
+            lines.append(f"    {out}[{i}] = {value.text};")
         return "\n".join(lines) + " }\n"
 
 
