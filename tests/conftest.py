@@ -1,9 +1,25 @@
-"""Shared fixtures: example paths, spec builders and the CLI runner."""
+"""Shared fixtures: example paths, spec builders and the CLI runner.
+
+The suite writes only into temporary folders: the C build cache, matplotlib's and
+torch's compile caches point into one made for the session (before anything is
+imported that reads them), hypothesis keeps no database, and a run that leaves a
+file in the checkout or in the user's cache folders fails.
+"""
 
 from __future__ import annotations
 
+import atexit
+import os
+import shutil
+import tempfile
 import textwrap
 from pathlib import Path
+
+SESSION_TMP = Path(tempfile.mkdtemp(prefix="treespec-tests-"))
+atexit.register(shutil.rmtree, SESSION_TMP, ignore_errors=True)
+for _var, _sub in (("TREESPEC_CACHE", "treespec"), ("MPLCONFIGDIR", "matplotlib"),
+                   ("TORCHINDUCTOR_CACHE_DIR", "inductor"), ("TRITON_CACHE_DIR", "triton")):
+    os.environ[_var] = str(SESSION_TMP / _sub)
 
 import numpy as np
 import pytest
@@ -15,7 +31,7 @@ from treespec.spec import load_spec_text
 from treespec.tree import build_tree
 
 # the same examples on every run: a failure in CI is one a developer can reproduce
-settings.register_profile("treespec", derandomize=True, print_blob=True)
+settings.register_profile("treespec", derandomize=True, print_blob=True, database=None)
 settings.load_profile("treespec")
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,20 +67,39 @@ def _checkout_state() -> set[str] | None:
             and not any(c in p.split("/") for c in CACHES)}
 
 
+USER_CACHES = [Path.home() / ".cache" / name for name in ("treespec", "matplotlib", "torch")]
+
+
+def _user_cache_state() -> set[str]:
+    """Every file (with its size and time) under the user's caches that the suite could
+    reach if it did not point them elsewhere."""
+    out = set()
+    for root in USER_CACHES:
+        if root.is_dir():
+            for path in root.rglob("*"):
+                if path.is_file():
+                    st = path.stat()
+                    out.add(f"{path} {st.st_size} {st.st_mtime_ns}")
+    return out
+
+
 def pytest_sessionstart(session):
     session.config._checkout_before = _checkout_state()
+    session.config._caches_before = _user_cache_state()
 
 
 def pytest_sessionfinish(session, exitstatus):
-    """The suite writes only into temporary folders: a file it left in the checkout
-    fails the run."""
+    """A file the suite left in the checkout or in the user's caches fails the run."""
     before = getattr(session.config, "_checkout_before", None)
     after = _checkout_state()
-    if before is None or after is None:
-        return
-    new = sorted(after - before)
-    if new:
-        print(f"\nthe tests wrote into the checkout: {new}")
+    if before is not None and after is not None:
+        new = sorted(after - before)
+        if new:
+            print(f"\nthe tests wrote into the checkout: {new}")
+            session.exitstatus = pytest.ExitCode.TESTS_FAILED
+    changed = sorted(_user_cache_state() - getattr(session.config, "_caches_before", set()))
+    if changed:
+        print(f"\nthe tests wrote into the user's caches: {changed[:5]}")
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
