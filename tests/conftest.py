@@ -1,8 +1,8 @@
 """Shared fixtures: example paths, spec builders and the CLI runner.
 
 The suite writes only into temporary folders: the C build cache, matplotlib's and
-torch's compile caches point into one made for the session (before anything is
-imported that reads them), hypothesis keeps no database, and a run that leaves a
+torch's compile caches point into one made for the session (before any test imports
+matplotlib or torch), hypothesis keeps no database, and a run that leaves a
 file in the checkout or in the user's cache folders fails.
 """
 
@@ -15,12 +15,6 @@ import tempfile
 import textwrap
 from pathlib import Path
 
-SESSION_TMP = Path(tempfile.mkdtemp(prefix="treespec-tests-"))
-atexit.register(shutil.rmtree, SESSION_TMP, ignore_errors=True)
-for _var, _sub in (("TREESPEC_CACHE", "treespec"), ("MPLCONFIGDIR", "matplotlib"),
-                   ("TORCHINDUCTOR_CACHE_DIR", "inductor"), ("TRITON_CACHE_DIR", "triton")):
-    os.environ[_var] = str(SESSION_TMP / _sub)
-
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -29,6 +23,13 @@ from hypothesis import settings
 from treespec.policy import compilable
 from treespec.spec import load_spec_text
 from treespec.tree import build_tree
+
+# before any test imports what reads them (treespec reads its cache folder at each build)
+SESSION_TMP = Path(tempfile.mkdtemp(prefix="treespec-tests-"))
+atexit.register(shutil.rmtree, SESSION_TMP, ignore_errors=True)
+for _var, _sub in (("TREESPEC_CACHE", "treespec"), ("MPLCONFIGDIR", "matplotlib"),
+                   ("TORCHINDUCTOR_CACHE_DIR", "inductor"), ("TRITON_CACHE_DIR", "triton")):
+    os.environ[_var] = str(SESSION_TMP / _sub)
 
 # the same examples on every run: a failure in CI is one a developer can reproduce
 settings.register_profile("treespec", derandomize=True, print_blob=True, database=None)
