@@ -36,8 +36,8 @@ import casadi as ca
 
 from ..errors import ExportError
 from .blocks import deploy_functions
-from .collision_c import kernel_source, links
-from .learned_c import leaf_source, supported
+from .collision_c import frames_size, kernel_prefix, kernel_source
+from .learned_c import leaf_prefix, leaf_source, supported
 from .native import FAST_MATH_GUARD, compiler_command, find_compiler
 
 STRICT_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic")
@@ -78,14 +78,14 @@ def hand_written(tree) -> tuple[dict[str, ca.Function], dict[str, ca.Function], 
     leaves, kernels, sources = {}, {}, []
     for name, leaf in tree.leaves.items():
         if supported(leaf):
-            prefix = f"{tree.name}_leaf_{name}"
+            prefix = leaf_prefix(tree, name)
             leaves[name] = _stand_in(prefix, [leaf.dim, n_par],
                                      [(leaf.dim, 1), (leaf.dim, leaf.dim), (1, 1)])
             sources.append(leaf_source(prefix, leaf, n_par))
     for name in tree.groups:
-        prefix = f"{tree.name}_collision_{name}"
-        frames = (12 + 6 * dof) * len(links(tree.leaves[name]))
-        kernels[name] = _stand_in(prefix, [frames, n_par], [(dof, 1), (dof, dof), (1, 1)])
+        prefix = kernel_prefix(tree, name)
+        kernels[name] = _stand_in(prefix, [frames_size(tree.leaves[name], dof), n_par],
+                                  [(dof, 1), (dof, dof), (1, 1)])
         sources.append(kernel_source(prefix, tree, tree.leaves[name]))
     return leaves, kernels, "".join(sources)
 

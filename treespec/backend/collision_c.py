@@ -34,6 +34,16 @@ def links(leaf) -> list[str]:
     return list(dict.fromkeys(s.link for s in leaf.group.spheres))
 
 
+def kernel_prefix(tree, name: str) -> str:
+    """The C name of collision leaf ``name``'s entry point (and of its tables)."""
+    return f"{tree.name}_collision_{name}"
+
+
+def frames_size(leaf, dof: int) -> int:
+    """The size of the frames input: (12 + 6 dof) numbers per link (see link_frames)."""
+    return (12 + 6 * dof) * len(links(leaf))
+
+
 def link_frames(leaf, kin) -> ca.SX:
     """The frames input: per link t (3), R (9), Jv (3 x dof), Jw (3 x dof), column-major."""
     parts = []
@@ -108,7 +118,7 @@ def kernel_source(prefix: str, tree, leaf) -> str:
         "LSTRIDE": str(lstride), "GAIN": repr(float(spec.gain)),
         "METRIC": repr(float(spec.metric)), "DELTA": repr(float(DELTA)),
         "SELFCUT": repr(float(spec.cutoff)),
-        "SP_F": sparsity_text(lstride * len(names), 1), "SP_PAR": sparsity_text(n_par, 1),
+        "SP_F": sparsity_text(frames_size(leaf, dof), 1), "SP_PAR": sparsity_text(n_par, 1),
         "SP_P": sparsity_text(dof, 1), "SP_M": sparsity_text(dof, dof),
         "SP_PHI": sparsity_text(1, 1),
     }
@@ -123,7 +133,7 @@ def fast_collisions(tree) -> tuple[dict[str, ca.Function], str]:
     """
     functions, sources = {}, []
     for name in tree.groups:
-        prefix = f"{tree.name}_collision_{name}"
+        prefix = kernel_prefix(tree, name)
         src = kernel_source(prefix, tree, tree.leaves[name])
         functions[name] = build_external(prefix, src)
         sources.append(src)

@@ -24,6 +24,11 @@ from .native import compile_shared
 TEMPLATES = Path(__file__).with_name("templates")
 
 
+def leaf_prefix(tree, name: str) -> str:
+    """The C name of learned leaf ``name``'s entry point (and of its tables)."""
+    return f"{tree.name}_leaf_{name}"
+
+
 def supported(leaf) -> bool:
     """Coupling-layer leaves (n >= 2); the scalar layers of n = 1 stay in MX."""
     return leaf.learnable and leaf.dim >= 2
@@ -135,7 +140,7 @@ def fast_leaves(tree) -> tuple[dict[str, ca.Function], str]:
     for name, leaf in tree.leaves.items():
         if not supported(leaf):
             continue
-        prefix = f"{tree.name}_leaf_{name}"
+        prefix = leaf_prefix(tree, name)
         src = leaf_source(prefix, leaf, tree.params.size)
         functions[name] = build_external(prefix, src)
         sources.append(src)

@@ -59,28 +59,25 @@ class Params:
                 arr = np.asarray(value, dtype=float)
             except (TypeError, ValueError):
                 raise TreespecError(f"parameter '{name}' must be numbers") from None
-            if states is not None and arr.ndim == 2:
-                if arr.shape != (states, p.size):
-                    raise TreespecError(f"parameter '{name}' per state must have shape "
-                                        f"({states}, {p.size}); got {arr.shape}")
-                rows = arr
-            elif arr.ndim > 1:
+            per_row = states is not None and arr.ndim == 2
+            if per_row and arr.shape != (states, p.size):
+                raise TreespecError(f"parameter '{name}' per state must have shape "
+                                    f"({states}, {p.size}); got {arr.shape}")
+            if not per_row and arr.ndim > 1:
                 raise TreespecError(f"parameter '{name}' is a vector of size {p.size}, got an "
                                     f"array of shape {arr.shape}")
-            elif arr.size != p.size:
+            if not per_row and arr.size != p.size:
                 raise TreespecError(f"parameter '{name}' has size {p.size}, got {arr.size}")
-            else:
-                rows = arr.reshape(1, -1)
             if name in self.poses:
-                for row in rows:
+                for row in arr.reshape(-1, p.size):
                     try:
                         check_pose(name, row)
                     except ValueError as exc:
                         raise TreespecError(str(exc)) from None
-            if rows is arr:
+            if per_row:
                 per_state[name] = arr
             else:
-                vec[p.offset:p.offset + p.size] = rows[0]
+                vec[p.offset:p.offset + p.size] = arr.ravel()
         if not per_state or states is None:
             return vec
         P = np.tile(vec, (states, 1))
