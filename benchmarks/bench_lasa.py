@@ -237,12 +237,13 @@ BEGIN, END = markers(REPORT)
 
 
 def _merge(old: list[dict], new: list[dict]) -> list[dict]:
-    """The rows of ``old`` with those of ``new`` in place of the ones they redo, sorted:
-    all-demonstration rows first, then by shape and mode (runs over a few shapes at a
-    time would otherwise leave the table in the order they happened to run)."""
-    key = lambda r: (r["shape"], r["mode"], r["variant"])  # noqa: E731
+    """The rows of ``old`` with those of ``new`` in place of the ones they redo (the same
+    shape, mode, variant and seed; rows from before seeds were recorded had seed 0),
+    sorted: all-demonstration rows first, then by shape, mode and seed (runs over a few
+    shapes at a time would otherwise leave the table in the order they happened to run)."""
+    key = lambda r: (r["shape"], r["mode"], r["variant"], r.get("seed", 0))  # noqa: E731
     rows = {key(r): r for r in old} | {key(r): r for r in new}
-    return sorted(rows.values(), key=lambda r: (r["variant"] != "all", r["shape"], r["mode"]))
+    return sorted(rows.values(), key=lambda r: (r["variant"] != "all", *key(r)))
 
 
 def write(results, seconds, epochs, out: Path = ROOT / "docs", merge: bool = False,
@@ -341,13 +342,11 @@ def reference_table(results) -> str:
 def write_reference(results, seconds, epochs, out: Path = ROOT / "docs", merge: bool = False,
                     command: str = "") -> Path:
     """The reference protocol's table into ``out``/results-lasa.md (its own marked block;
-    rows kept in results_lasa_reference.json, merged by shape and seed with ``merge``)."""
+    rows kept in results_lasa_reference.json, merged as :func:`_merge` does with ``merge``)."""
     clean = [{k: v for k, v in r.items() if k != "_policy"} for r in results]
     store = out / "results_lasa_reference.json"
     if merge and store.exists():
-        key = lambda r: (r["shape"], r["mode"], r["variant"], r["seed"])  # noqa: E731
-        rows = {key(r): r for r in json.loads(store.read_text())} | {key(r): r for r in clean}
-        clean = sorted(rows.values(), key=lambda r: (r["shape"], r["seed"]))
+        clean = _merge(json.loads(store.read_text()), clean)
     store.write_text(json.dumps(clean, indent=1) + "\n")
     import torch
 

@@ -233,6 +233,11 @@ def test_merge_replaces_redone_rows_and_sorts():
     assert [(r["shape"], r["mode"], r["variant"], r["dtw"]) for r in merged] == [
         ("Angle", "end_to_end", "all", 5), ("Line", "end_to_end", "all", 4),
         ("Line", "joint_space", "all", 1), ("Angle", "end_to_end", "leave_one_out", 2)]
+    # seeds are rows of their own; a redone seed replaces only its row (no seed: seed 0)
+    seeded = bench_lasa._merge([row("Line", "end_to_end", "all", 1) | {"seed": 1},
+                                row("Line", "end_to_end", "all", 2)],
+                               [row("Line", "end_to_end", "all", 3) | {"seed": 1}])
+    assert [(r.get("seed", 0), r["dtw"]) for r in seeded] == [(0, 2), (1, 3)]
 
 
 def test_score_counts_a_diverging_rollout_as_not_reaching():
