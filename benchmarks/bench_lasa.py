@@ -41,14 +41,14 @@ def _demos(shape, keep=None):
     return [Demo(f"{shape.name}{i}", shape.t[i], shape.x[i], shape.v[i]) for i in idx]
 
 
-def train_shape(tree, shape, mode, epochs, seed, keep=None, compile=None):
+def train_shape(tree, shape, mode, epochs, seed, keep=None, compile=None, rollout=None):
     from treespec.learn.data import build_training_data
     from treespec.learn.joint_space import load_joint_space
     from treespec.learn.train import TrainConfig, train
 
     data = build_training_data(tree, _demos(shape, keep))
     config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs, seed=seed,
-                                   progress=False, compile=compile)
+                                   progress=False, compile=compile, rollout_iterations=rollout)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         result = train(tree, None, tmp, config, data=data)
@@ -131,10 +131,11 @@ def models(names=tuple(MODELS), goal=None) -> dict:
 
 
 def evaluate_shape(trees: dict, name, epochs, loo=False, seed=0, compile=None,
-                   every_demo=True, protocol="treespec") -> list[dict]:
+                   every_demo=True, protocol="treespec", rollout=None) -> list[dict]:
     """Rows of one shape: per model of ``trees`` (see :func:`models`), the policy trained
     on all demonstrations (``every_demo``) and the leave-one-out variant (``loo``), with
-    the data, rollouts and metrics of ``protocol`` (treespec.apps.lasa)."""
+    the data, rollouts and metrics of ``protocol`` (treespec.apps.lasa); ``rollout``: the
+    rollout phase's steps (None: tasks/lasa.yaml's)."""
     from treespec.apps.lasa import load_shape, velocity_rmse
 
     shape = load_shape(name, protocol)
@@ -145,7 +146,8 @@ def evaluate_shape(trees: dict, name, epochs, loo=False, seed=0, compile=None,
     for label, tree in trees.items():
         mode = MODELS[label][1]
         if every_demo:
-            policy, seconds = train_shape(tree, shape, mode, epochs, seed, compile=compile)
+            policy, seconds = train_shape(tree, shape, mode, epochs, seed, compile=compile,
+                                          rollout=rollout)
             entry = {"shape": name, "mode": label, "variant": "all", "train_seconds": seconds,
                      "velocity_rmse": velocity_rmse(policy, shape), "seed": seed,
                      "protocol": protocol}
@@ -156,7 +158,8 @@ def evaluate_shape(trees: dict, name, epochs, loo=False, seed=0, compile=None,
             held, seconds = [], []
             for i in every:
                 keep = [j for j in every if j != i]
-                p, sec = train_shape(tree, shape, mode, epochs, seed, keep, compile=compile)
+                p, sec = train_shape(tree, shape, mode, epochs, seed, keep, compile=compile,
+                                     rollout=rollout)
                 held += score(p, shape, [i])
                 seconds.append(sec)
             out.append(summarize(held, {"shape": name, "mode": label, "variant": "leave_one_out",
@@ -339,8 +342,18 @@ def reference_table(results) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _rollout_text(steps: int | None = None) -> str:
+    """The rollout phase as run (``steps``, None: tasks/lasa.yaml's), for the reports."""
+    t = models(["end_to_end"])["end_to_end"].source.spec.train
+    steps = t.rollout_iterations if steps is None else steps
+    if not steps:
+        return "(no rollout phase)"
+    return (f"then {steps} rollout-matching steps (windows of {t.rollout_horizon} s, Adam "
+            f"at {t.rollout_lr}; docs/learning.md#rollout-matching)")
+
+
 def write_reference(results, seconds, epochs, out: Path = ROOT / "docs", merge: bool = False,
-                    command: str = "") -> Path:
+                    command: str = "", rollout: int | None = None) -> Path:
     """The reference protocol's table into ``out``/results-lasa.md (its own marked block;
     rows kept in results_lasa_reference.json, merged as :func:`_merge` does with ``merge``)."""
     clean = [{k: v for k, v in r.items() if k != "_policy"} for r in results]
@@ -358,9 +371,10 @@ The reference protocol (treespec.apps.lasa, `protocol="reference"`): the data as
 Euclideanizing Flows prepares them (235 points per demonstration, each axis min-max scaled
 into [-0.5, 0.5], the goal where they end), Euler rollouts at the data's step from each
 demonstration's first point, DTW divided by the number of points. treespec: the
-`end_to_end` learned leaf of tasks/lasa.yaml with its goal at the shape's, {epochs} epochs,
-each row the mean over its seeds. The reference: its code's defaults stopped at
-{REFERENCE_SECONDS:.0f} s (about 2,500 epochs), measured on these machines (issue 16).
+`end_to_end` learned leaf of tasks/lasa.yaml with its goal at the shape's, {epochs} epochs
+{_rollout_text(rollout)}, each row the mean over its seeds. The reference: its
+code's defaults stopped at {REFERENCE_SECONDS:.0f} s (about 2,500 epochs), measured on these
+machines (issue 16).
 "> 0.01" columns count rollouts (of 7 per seed) farther than {GOAL_TOLERANCE} from the goal
 at the demonstration's duration and at 1.25 times it.
 
@@ -377,7 +391,8 @@ def main() -> None:
     torch.set_num_threads(2)
     parser = argparse.ArgumentParser()
     parser.add_argument("--shapes", default="")
-    parser.add_argument("--epochs", type=int, default=300)
+    parser.add_argument("--epochs", type=int, default=None,
+                        help="default: tasks/lasa.yaml's train.epochs")
     parser.add_argument("--loo", action="store_true", help="add the leave-one-out variant")
     parser.add_argument("--loo-only", action="store_true", help="only the leave-one-out "
                         "variant, merged into the last run's rows")
@@ -392,6 +407,8 @@ def main() -> None:
                         help="treespec's preprocessing and metrics, or the reference "
                         "method's (treespec.apps.lasa)")
     parser.add_argument("--seeds", type=int, default=1, help="training seeds per shape")
+    parser.add_argument("--rollout", type=int, default=None, help="steps of the rollout "
+                        "phase (default: tasks/lasa.yaml's train.rollout_iterations)")
     args = parser.parse_args()
     if args.models is None:
         args.models = "end_to_end" if args.protocol == "reference" else ",".join(MODELS)
@@ -399,6 +416,8 @@ def main() -> None:
     if unknown:
         parser.error(f"unknown model {', '.join(unknown)}; known: {', '.join(MODELS)}")
     trees = models(args.models.split(","))
+    if args.epochs is None:
+        args.epochs = next(iter(trees.values())).source.spec.train.epochs
     names = args.shapes.split(",") if args.shapes else shape_names()
     if args.after:
         names = names[names.index(args.after) + 1:]
@@ -408,14 +427,14 @@ def main() -> None:
         for seed in range(args.seeds):
             rows = evaluate_shape(trees, name, args.epochs, args.loo or args.loo_only,
                                   seed=seed, every_demo=not args.loo_only,
-                                  protocol=args.protocol)
+                                  protocol=args.protocol, rollout=args.rollout)
             for r in rows:
                 print(json.dumps({k: v for k, v in r.items() if k != "_policy"}), flush=True)
             results += rows
     command = "python benchmarks/bench_lasa.py " + " ".join(sys.argv[1:])
     if args.protocol == "reference":
         md = write_reference(results, time.perf_counter() - t0, args.epochs, merge=args.merge,
-                             command=command)
+                             command=command, rollout=args.rollout)
     else:
         md = write(results, time.perf_counter() - t0, args.epochs,
                    merge=args.merge or args.loo_only, command=command)

@@ -7,8 +7,10 @@
 # starts at 0.5, about the size of the shapes: 0.05 let the rollouts of two shapes run away
 # from the demonstrations (docs/results-lasa.md).
 # Training: small batches (the number of Adam steps matters more than their size here),
-# the learning rate decaying from 5e-3 to 1e-5 over the 300 epochs, and torch.compile
-# (about 3x faster epochs on CPU; see docs/results-lasa.md).
+# the learning rate decaying from 5e-3 to 1e-5 over 150 epochs, and torch.compile
+# (about 3x faster epochs on CPU; see docs/results-lasa.md); then 60 steps of rollout
+# matching on windows of 0.4 s, which take the rollouts closer to the shapes than more
+# epochs do (docs/learning.md#rollout-matching).
 treespec: 1
 name: lasa
 robot: {dof: 2}
@@ -16,7 +18,7 @@ root: {regularization: 0.0}
 leaves:
   flow: {node: root, type: learned, goal: [0.0, 0.0], potential: soft, potential_length: 0.5}
 train:
-  epochs: 300
+  epochs: 150
   lr: 5.0e-3
   lr_schedule: cosine
   lr_final: 1.0e-5
@@ -24,3 +26,6 @@ train:
   validation: 0.1
   patience: 100
   compile: true
+  rollout_iterations: 60
+  rollout_horizon: 0.4
+  rollout_lr: 1.0e-3

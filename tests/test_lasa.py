@@ -157,7 +157,7 @@ def test_reduced_lasa_run(tmp_path):
     assert trees["end_to_end_quadratic"].leaves["flow"].spec.potential == "quadratic"
     results = []
     for name in ("Angle", "Line"):  # eager here: torch.compile costs a minute the first time
-        results += bench_lasa.evaluate_shape(trees, name, epochs=3, compile=False)
+        results += bench_lasa.evaluate_shape(trees, name, epochs=3, compile=False, rollout=0)
     assert [(r["shape"], r["mode"]) for r in results] == [
         (s, m) for s in ("Angle", "Line")
         for m in ("end_to_end", "end_to_end_quadratic", "joint_space")]
@@ -173,14 +173,15 @@ def test_reduced_lasa_run(tmp_path):
     assert (tmp_path / "results_lasa.png").read_bytes()[:4] == b"\x89PNG"
     # the leave-one-out variant, merged into the rows above; the text around the table stays
     loo = bench_lasa.evaluate_shape(bench_lasa.models(["end_to_end", "joint_space"]), "Line",
-                                    epochs=1, loo=True, compile=False, every_demo=False)
+                                    epochs=1, loo=True, compile=False, every_demo=False,
+                                    rollout=0)
     assert [(r["mode"], r["variant"]) for r in loo] == [
         ("end_to_end", "leave_one_out"), ("joint_space", "leave_one_out")]
     png = (tmp_path / "results_lasa.png").read_bytes()
     bench_lasa.write(loo, 1.0, 1, tmp_path, merge=True)
     assert (tmp_path / "results_lasa.png").read_bytes() == png  # no policies: figure kept
     again = bench_lasa.evaluate_shape(bench_lasa.models(["end_to_end"]), "Line", epochs=1,
-                                      compile=False)
+                                      compile=False, rollout=0)
     bench_lasa.write(again, 1.0, 1, tmp_path, merge=True)  # one of two shapes: figure kept
     assert (tmp_path / "results_lasa.png").read_bytes() == png
     text = path.read_text()
@@ -199,8 +200,10 @@ def test_reduced_reference_protocol_run(tmp_path):
     results = []
     for name, seeds in (("Angle", (0, 1)), ("Line", (0,))):
         for seed in seeds:
+            # one step of the rollout phase (tasks/lasa.yaml's setting is 60)
             results += bench_lasa.evaluate_shape(trees, name, epochs=2, seed=seed,
-                                                 compile=False, protocol="reference")
+                                                 compile=False, protocol="reference",
+                                                 rollout=1)
     assert [(r["shape"], r["seed"], r["protocol"]) for r in results] == [
         ("Angle", 0, "reference"), ("Angle", 1, "reference"), ("Line", 0, "reference")]
     goal = load_shape("Angle", "reference").goal

@@ -176,6 +176,9 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_che
 @click.option("--metric-penalty", type=Number(0.0, open_low=False), default=None,
               help="end_to_end: weight of the learned leaves' share of the root metric")
 @click.option("--seed", type=Number(0, open_low=False, integer=True), default=None)
+@click.option("--rollout-iterations", type=Number(0, open_low=False, integer=True), default=None,
+              help="end_to_end: Adam steps of the rollout-matching phase after the epochs "
+              "(0: none; default the spec's train.rollout_iterations)")
 @click.option("--single-link", default=None, help="the learned leaf of single_link mode")
 @click.option("--compile/--no-compile", "compile_", default=None,
               help="torch.compile the loss (default: the spec's train.compile)")
@@ -190,7 +193,8 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_che
               help="a goal reached: within this distance (m, or about rad for axes)")
 @reports_errors
 def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, batch_size, lr,
-          lr_schedule, weight_decay, metric_penalty, seed, single_link, compile_, device,
+          lr_schedule, weight_decay, metric_penalty, seed, rollout_iterations, single_link,
+          compile_, device,
           resume, select_starts, select_duration, select_tolerance) -> None:
     """Train SPEC's learned leaves on demonstrations; write OUT/weights.safetensors."""
     from .policy.compiled import load
@@ -202,7 +206,7 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
     config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs,
                                    batch_size=batch_size, lr=lr, lr_schedule=lr_schedule,
                                    weight_decay=weight_decay, metric_penalty=metric_penalty,
-                                   seed=seed,
+                                   seed=seed, rollout_iterations=rollout_iterations,
                                    single_link=single_link, compile=compile_, device=device)
     starts = None
     if select_starts is not None:
@@ -225,6 +229,10 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
     click.echo(f"{result.mode}: {len(result.history)} epochs on {result.states} states in "
                f"{result.seconds:.1f} s; loss {result.first_loss:.4g} -> best validation "
                f"{result.best_validation:.4g} (epoch {result.best_epoch})")
+    if result.rollout_history:
+        losses = [v for _, v in result.rollout_history]
+        click.echo(f"rollout phase: {len(losses) - 1} steps; window loss {losses[0]:.4g} -> "
+                   f"best {min(losses):.4g}")
     click.echo(f"wrote {result.weights}, {out / 'loss.csv'}")
     if starts is not None:
         _select(tree, result, starts, select_duration, select_tolerance, out)

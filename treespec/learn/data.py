@@ -28,6 +28,7 @@ class TrainingData:
     J: dict[str, torch.Tensor]  # learned leaf -> (N, n, d)
     goals: dict[str, torch.Tensor]  # learned leaf -> (n,)
     demo_index: np.ndarray  # (N,) which demonstration each state is from
+    t: np.ndarray | None = None  # (N,) each state's time in its demonstration (s)
 
     def __len__(self) -> int:
         return self.q.shape[0]
@@ -37,14 +38,14 @@ class TrainingData:
                 (("z", self.z), ("J", self.J), ("goals", self.goals))}
         return TrainingData(self.q.to(device), self.qd.to(device), self.M_fixed.to(device),
                             self.p_fixed.to(device), move["z"], move["J"], move["goals"],
-                            self.demo_index)
+                            self.demo_index, self.t)
 
     def subset(self, idx) -> TrainingData:
+        rows = np.asarray(idx.cpu() if torch.is_tensor(idx) else idx)
         return TrainingData(self.q[idx], self.qd[idx], self.M_fixed[idx], self.p_fixed[idx],
                             {k: v[idx] for k, v in self.z.items()},
                             {k: v[idx] for k, v in self.J.items()}, self.goals,
-                            self.demo_index[np.asarray(idx.cpu() if torch.is_tensor(idx)
-                                                       else idx)])
+                            self.demo_index[rows], None if self.t is None else self.t[rows])
 
 
 def _blocks(out, N: int, rows: int, cols: int) -> np.ndarray:
@@ -57,6 +58,7 @@ def build_training_data(tree, demos: list[Demo], params: np.ndarray | None = Non
     Q = np.concatenate([d.q for d in demos])
     QD = np.concatenate([d.qd for d in demos])
     index = np.concatenate([np.full(len(d.q), i) for i, d in enumerate(demos)])
+    times = np.concatenate([np.asarray(d.t, float) for d in demos])
     N, d = Q.shape
     P = tree.params.defaults if params is None else params
     f = training_function(tree)
@@ -71,4 +73,4 @@ def build_training_data(tree, demos: list[Demo], params: np.ndarray | None = Non
         J[k] = t(_blocks(outs[3 + 2 * i], N, n, d))
         goals[k] = t(tree.leaves[k].goal.numeric(P))
     return TrainingData(t(Q), t(QD), t(_blocks(outs[0], N, d, d)), t(np.asarray(outs[1]).T),
-                        z, J, goals, index)
+                        z, J, goals, index, times)

@@ -24,6 +24,7 @@ from pydantic import ValidationError
 from ..errors import TreespecError
 from ..spec.models import TrainSpec
 from ..tree.weights import Weights, load_weights, save_weights, weights_key
+from . import rollout_phase
 from ._torch import torch
 from .data import TrainingData, build_training_data
 from .demos import load_spec_demos
@@ -60,6 +61,9 @@ class TrainConfig:
     validation: float = _spec("validation")
     patience: int = _spec("patience")
     seed: int = _spec("seed")
+    rollout_iterations: int = _spec("rollout_iterations")
+    rollout_horizon: float = _spec("rollout_horizon")
+    rollout_lr: float = _spec("rollout_lr")
     device: str = "cpu"
     lam: dict[str, float] = _spec(SPEC_NAMES["lam"])  # lambda_k by task node
     metric_penalty: float = _spec("metric_penalty")
@@ -102,6 +106,8 @@ class TrainResult:
     states: int
     initial_loss: float  # validation loss of the initial weights
     lrs: list[float] = field(default_factory=list)  # the learning rate of each epoch
+    # the rollout phase's window loss before each of its steps and of its last weights
+    rollout_history: list[tuple[int, float]] = field(default_factory=list)
     # the weights at every ``snapshot_every``-th epoch of this run (in memory; a resumed
     # run has those since it resumed), candidates for a selection on rollouts
     snapshots: list[Weights] = field(default_factory=list)
@@ -224,7 +230,7 @@ def _progress(enabled: bool, total: int):
 
 
 OUTPUTS = ("weights.safetensors", "checkpoint.safetensors", "loss.csv", "loss.png", "run.json",
-           "selection.csv")
+           "selection.csv", "rollout.csv")
 RESUME = "~resume."  # checkpoint tensors that are not weights ('~' is never in a leaf name)
 
 
@@ -366,6 +372,7 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     step_objective = _compiled(training) if config.compile else training
     objective = _objective(config, tree, modules, mlp, penalty=False)  # validation
     val_data = data.subset(torch.as_tensor(val_idx if len(val_idx) else train_idx))
+    rollout = _rollout_setup(config, tree, data, names)
     with torch.no_grad():
         initial = float(objective(val_data))
     if best_state is None:
@@ -379,6 +386,10 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
         _checkpoint(out, best_state, state, rng, opt, schedule, modules, mlp)
         _write_run(out, state, config, "interrupted")
         raise
+    rollout_history: list[tuple[int, float]] = []
+    if rollout is not None:
+        best_state, rollout_history = _rollout_phase(config, tree, data, rollout, best_state,
+                                                     state, out)
     best_state.complete, best_state.epoch = True, state.best_epoch
     weights_path = save_weights(out / "weights.safetensors", best_state)
     _write_curve(out, state.history, state.lrs, state.run)
@@ -386,7 +397,38 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     _write_run(out, state, config, "complete")
     return TrainResult(config.mode, weights_path, state.history, state.best_epoch,
                        time.perf_counter() - t_start, len(data), initial, state.lrs,
-                       state.snapshots)
+                       rollout_history, state.snapshots)
+
+
+def _rollout_setup(config, tree, data, names):
+    """(the learned leaves' affine node maps, the windows) of the rollout phase, checked
+    before the epochs; None without one."""
+    if config.mode != "end_to_end" or config.rollout_iterations == 0:
+        return None
+    return rollout_phase.check_tree(tree, data, names), \
+        rollout_phase.windows(data, config.rollout_horizon)
+
+
+def _rollout_phase(config, tree, data, rollout, best_state: Weights, state: _State,
+                   out: Path):
+    """The rollout phase from the best-validation weights: (the best weights it saw, its
+    loss history), the history also in ``out``/rollout.csv."""
+    nodes, windows = rollout
+    device = data.q.device
+    modules = {k: LearnedLeafModule(tree.leaves[k].spec, tree.leaves[k].dim,
+                                    best_state.leaf(k)).to(device) for k in nodes}
+    params = [p for m in modules.values() for p in m.parameters() if p.requires_grad]
+    velocity = rollout_phase.velocity_function(modules, nodes, data.goals, tree.regularization)
+    best, history = rollout_phase.run(
+        params, velocity, windows, config.rollout_iterations, config.rollout_lr,
+        config.compile, lambda: _weights_file(tree, config, modules, None, state))
+    tmp = out / ".rollout.csv.part"
+    with tmp.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["iteration", "window_loss", "run"])
+        w.writerows((i, v, state.run) for i, v in history)
+    os.replace(tmp, out / "rollout.csv")
+    return best, history
 
 
 def _load_mlp(mlp, arrays: dict[str, np.ndarray]) -> None:

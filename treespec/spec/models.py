@@ -395,6 +395,15 @@ class TrainSpec(Model):
     patience: Annotated[int, Field(ge=1)] = Field(50,
         description="stop after this many epochs without a better validation loss")
     seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the split and the batches")
+    rollout_iterations: Annotated[int, Field(ge=0, le=100000)] = Field(0,
+        description="end_to_end: Adam steps of a rollout-matching phase after the epochs "
+        "(Euler rollouts of the policy over windows of the demonstrations, each started "
+        "from a demonstration state; docs/learning.md#rollout-matching); for trees whose "
+        "leaves are all learned, on nodes that are affine in the joints; 0: none")
+    rollout_horizon: Positive = Field(0.4, description="s, the length of a rollout window "
+                                      "(at most a demonstration's duration)")
+    rollout_lr: Positive = Field(1.0e-3, description="Adam's learning rate in the rollout "
+                                 "phase")
     trim: Annotated[float, Field(ge=0, lt=1)] = Field(
         0.0, description="drop each demonstration's first samples, until its joint speed "
         "reaches this fraction of its peak (a velocity policy cannot start from rest)")

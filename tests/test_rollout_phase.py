@@ -1,0 +1,173 @@
+"""The rollout-matching phase: its windows, the trees it accepts, its policy against the
+compiled one, and that it lowers the window loss it reports."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from conftest import tree_from_text
+from test_learn_train import SPIRAL, spiral_demos
+
+from treespec import TreespecError
+from treespec.learn import train
+from treespec.learn.data import TrainingData, build_training_data
+from treespec.learn.demos import Demo, load_spec_demos
+from treespec.learn.modules import LearnedLeafModule
+from treespec.learn.rollout_phase import check_tree, velocity_function, windows
+from treespec.learn.train import TrainConfig
+
+
+def _data(lengths, dt):
+    """States 0, 1, 2, ... (both coordinates) of demonstrations of ``lengths`` samples."""
+    q, t, index = [], [], []
+    for i, n in enumerate(lengths):
+        q.append(np.stack([np.arange(n), 10 * i + np.arange(n)], 1).astype(float))
+        t.append(dt * np.arange(n))
+        index.append(np.full(n, i))
+    Q = torch.as_tensor(np.concatenate(q))
+    N = len(Q)
+    zero = torch.zeros(N, 2, dtype=torch.float64)
+    return TrainingData(Q, zero, torch.zeros(N, 2, 2, dtype=torch.float64), zero, {}, {}, {},
+                        np.concatenate(index), np.concatenate(t))
+
+
+def test_windows_start_every_half_window_and_hold_the_end():
+    data = _data([9, 5], dt=0.1)
+    w = windows(data, horizon=0.4)  # 4 steps of 0.1 s, a start every 2 samples
+    assert w.target.shape[1] == 4 and len(w) == 6
+    # padded to 32 windows with copies of the first, which weigh nothing
+    assert w.start.shape == (32, 2) and w.target.shape == (32, 4, 2)
+    np.testing.assert_allclose(w.weight.numpy(), [1 / 6] * 6 + [0.0] * 26)
+    np.testing.assert_array_equal(w.target[31].numpy(), w.target[0].numpy())
+    # demonstration 0: starts 0, 2, 4, 6; demonstration 1: starts 0, 2
+    np.testing.assert_array_equal(w.start[:6, 0].numpy(), [0, 2, 4, 6, 0, 2])
+    np.testing.assert_array_equal(w.start[4:6, 1].numpy(), [10, 12])
+    np.testing.assert_array_equal(w.target[0, :, 0].numpy(), [1, 2, 3, 4])
+    # the window from sample 6 of 9 runs past the end: held at the last state (8)
+    np.testing.assert_array_equal(w.target[3, :, 0].numpy(), [7, 8, 8, 8])
+    np.testing.assert_array_equal(w.target[5, :, 1].numpy(), [13, 14, 14, 14])
+    np.testing.assert_allclose(w.dt.numpy(), 0.1)
+
+
+def test_windows_are_at_most_a_demonstration_long():
+    w = windows(_data([6], dt=0.5), horizon=1e9)
+    assert w.target.shape[1] == 5  # the longest demonstration has 5 steps
+
+
+def test_windows_need_times_and_steps():
+    data = _data([4], dt=0.1)
+    data.t = None
+    with pytest.raises(TreespecError, match="no times"):
+        windows(data, 0.4)
+    with pytest.raises(TreespecError, match="no time steps"):
+        windows(_data([4], dt=0.0), 0.4)
+
+
+AFFINE = """
+treespec: 1
+name: two_leaves
+robot: {dof: 2}
+nodes:
+  pair: {parent: root, map: {type: affine, A: [[1.0, 0.5], [0.0, 2.0]], b: [0.3, 0.0]}}
+  far: {parent: root, map: {type: expression, expr: ["sin(x[0])", "x[1]"]}}
+leaves:
+  flow: {node: pair, type: learned, goal: [0.0, 0.0], layers: 2, features: 10, hidden: [8]}
+"""
+
+
+def test_only_all_learned_trees_on_affine_nodes_are_accepted():
+    demos = [Demo("d", np.linspace(0, 1, 20), np.random.default_rng(0).normal(size=(20, 2)),
+                  np.zeros((20, 2)))]
+    tree = tree_from_text(AFFINE)
+    nodes = check_tree(tree, build_training_data(tree, demos), ["flow"])
+    np.testing.assert_allclose(nodes["flow"].A.numpy(), [[1.0, 0.5], [0.0, 2.0]])
+    np.testing.assert_allclose(nodes["flow"].c.numpy(), [0.3, 0.0], atol=1e-12)
+
+    curved = tree_from_text(AFFINE.replace("node: pair", "node: far"))
+    with pytest.raises(TreespecError, match="'flow' sits on node 'far', which is not affine"):
+        check_tree(curved, build_training_data(curved, demos), ["flow"])
+
+    mixed = tree_from_text(AFFINE + "  pull: {node: pair, type: attractor, goal: [0, 0]}\n")
+    with pytest.raises(TreespecError, match=r"hand-designed leaves \(pull\)"):
+        check_tree(mixed, build_training_data(mixed, demos), ["flow"])
+
+
+def test_a_tree_it_refuses_is_refused_before_training(tmp_path):
+    from conftest import PANDA_ROBOT
+
+    tree = tree_from_text("""
+treespec: 1
+name: refused
+""" + PANDA_ROBOT + """nodes:
+  hand: {parent: root, map: {type: frame_point, frame: panda_hand}}
+leaves:
+  learned_hand: {node: hand, type: learned, goal: [0.4, 0.0, 0.4], layers: 2, features: 10,
+                 hidden: [8]}
+""")
+    q = np.zeros((10, tree.robot.dof)) + np.linspace(0, 0.3, 10)[:, None]
+    demos = [Demo("d", np.linspace(0, 1, 10), q, np.zeros_like(q))]
+    config = TrainConfig.from_spec(tree.source.spec, progress=False, epochs=1,
+                                   rollout_iterations=5)
+    with pytest.raises(TreespecError, match="not affine"):
+        train(tree, None, tmp_path, config, data=build_training_data(tree, demos))
+    assert not (tmp_path / "weights.safetensors").exists()
+
+
+def test_the_torch_policy_is_the_compiled_one():
+    """velocity_function (torch, the nodes' maps from the data) against the tree's own
+    CasADi policy, at states off the data."""
+    tree = tree_from_text(AFFINE.replace("goal: [0.0, 0.0]", "goal: [0.2, -0.1]"))
+    rng = np.random.default_rng(1)
+    demos = [Demo("d", np.linspace(0, 1, 20), rng.normal(size=(20, 2)), np.zeros((20, 2)))]
+    data = build_training_data(tree, demos)
+    nodes = check_tree(tree, data, ["flow"])
+    leaf = tree.leaves["flow"]
+    module = LearnedLeafModule(leaf.spec, leaf.dim, leaf.weights)
+    v = velocity_function({"flow": module}, nodes, data.goals, tree.regularization)
+    Q = rng.uniform(-1, 1, size=(30, 2))
+    with torch.no_grad():
+        got = v(torch.as_tensor(Q)).numpy()
+    np.testing.assert_allclose(got, tree.compile().batch(Q), rtol=1e-9, atol=1e-12)
+
+
+def _window_loss_of(policy, w) -> float:
+    """The window loss by Euler rollouts of a compiled policy, in numpy."""
+    real = len(w)  # the padding windows weigh nothing
+    x = w.start.numpy()[:real].copy()
+    total = 0.0
+    for h in range(w.target.shape[1]):
+        x = x + w.dt[:real, h].numpy()[:, None] * policy.batch(x)
+        total += np.mean(np.sum((x - w.target[:real, h].numpy()) ** 2, axis=1))
+    return total / w.target.shape[1]
+
+
+def test_the_phase_lowers_the_window_loss_of_the_saved_policy(tmp_path):
+    path, _ = spiral_demos(tmp_path / "demos.npz")
+    tree = tree_from_text(SPIRAL)
+    config = TrainConfig.from_spec(tree.source.spec, progress=False, epochs=20,
+                                   rollout_iterations=8, rollout_horizon=0.2)
+    result = train(tree, path, tmp_path / "out", config)
+    data = build_training_data(tree, load_spec_demos(tree, path))
+    w = windows(data, 0.2)
+    first = result.rollout_history[0][1]  # the best-validation weights of the epochs
+    best = min(v for _, v in result.rollout_history)
+    assert len(result.rollout_history) == 9
+    assert best < 0.9 * first
+    # the saved weights are the best ones, and the compiled policy has their loss
+    policy = tree.compile(weights=result.weights)
+    assert _window_loss_of(policy, w) == pytest.approx(best, rel=1e-8)
+    lines = (tmp_path / "out" / "rollout.csv").read_text().splitlines()
+    assert lines[0] == "iteration,window_loss,run" and len(lines) == 10
+
+
+def test_the_phase_is_off_by_default_and_for_other_modes(tmp_path):
+    path, _ = spiral_demos(tmp_path / "demos.npz")
+    tree = tree_from_text(SPIRAL)
+    result = train(tree, path, tmp_path / "a",
+                   TrainConfig.from_spec(tree.source.spec, progress=False, epochs=2))
+    assert result.rollout_history == [] and not (tmp_path / "a" / "rollout.csv").exists()
+    result = train(tree, path, tmp_path / "b", TrainConfig.from_spec(
+        tree.source.spec, progress=False, epochs=2, mode="independent", rollout_iterations=3))
+    assert result.rollout_history == []
+

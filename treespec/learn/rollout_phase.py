@@ -1,0 +1,184 @@
+"""Rollout matching: a training phase on the policy's own rollouts.
+
+The epochs fit the policy's velocity state by state (eq. 12); a small velocity
+error that is consistent along a demonstration adds up over a rollout, so the
+rollouts drift off the shape and arrive late. This phase starts Euler rollouts of
+the whole policy from demonstration states, every half window, each for a
+window of ``rollout_horizon`` seconds at the demonstration's own time steps (a
+window that runs past the demonstration's end is held at its last state), and
+minimises the mean squared distance to the demonstration at the same times. It
+keeps the weights with the lowest window loss seen.
+
+The rollout needs the policy at states off the data, so the whole policy must be
+torch: the phase is for trees whose leaves are all learned and sit on nodes that
+are affine in the joints (the root, a joint subset, an affine map): their
+coordinates and Jacobians follow from the training data's. Any other tree is
+refused with the reason before training starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import TreespecError
+from ._torch import torch
+from .data import TrainingData
+from .objectives import policy_velocity
+
+AFFINE_TOLERANCE = 1e-9  # relative: a node's Jacobian and offset agree at every state
+
+
+BLOCK = 32  # windows are padded to a multiple of this: few shapes for torch.compile
+
+
+@dataclass
+class Windows:
+    """Rollout windows: starts (W, d), the demonstration at the next H times (W, H, d),
+    the time steps to them (W, H) and each window's weight (W,): 1 / (the real windows'
+    number), 0 for the padding (copies of the first window)."""
+
+    start: torch.Tensor
+    target: torch.Tensor
+    dt: torch.Tensor
+    weight: torch.Tensor
+
+    def __len__(self) -> int:
+        return int((self.weight > 0).sum())
+
+
+@dataclass
+class AffineNode:
+    """z = q A^T + c on a learned leaf's node; J = A."""
+
+    A: torch.Tensor  # (n, d)
+    c: torch.Tensor  # (n,)
+
+
+def check_tree(tree, data: TrainingData, names: list[str]) -> dict[str, AffineNode]:
+    """The affine node maps of the learned leaves ``names``, or a TreespecError saying
+    why this tree cannot be rolled out in torch."""
+    fixed = [k for k, leaf in tree.leaves.items() if not leaf.learnable]
+    if fixed:
+        raise TreespecError(
+            f"train.rollout_iterations: the rollout phase needs a tree whose leaves are all "
+            f"learned; this one has hand-designed leaves ({', '.join(fixed)}); set "
+            "rollout_iterations: 0")
+    skipped = [k for k, leaf in tree.leaves.items() if leaf.learnable and k not in names]
+    if skipped:
+        raise TreespecError(f"train.rollout_iterations: every learned leaf must be trained "
+                            f"in the rollout phase; not trained here: {', '.join(skipped)}")
+    out = {}
+    q = data.q
+    for k in names:
+        J, z = data.J[k], data.z[k]
+        A = J[0]
+        c = z[0] - A @ q[0]
+        scale = 1.0 + float(J.abs().max()) + float(z.abs().max())
+        off = max(float((J - A).abs().max()),
+                  float((z - q @ A.T - c).abs().max())) if len(q) else 0.0
+        if off > AFFINE_TOLERANCE * scale:
+            raise TreespecError(
+                f"train.rollout_iterations: learned leaf '{k}' sits on node "
+                f"'{tree.leaves[k].node}', which is not affine in the joints (its Jacobian "
+                f"varies by {off:.3g} over the demonstrations); the rollout phase needs "
+                "affine nodes (the root, a joint subset, an affine map)")
+        out[k] = AffineNode(A, c)
+    return out
+
+
+def windows(data: TrainingData, horizon: float) -> Windows:
+    """The rollout windows of ``data`` (states in demonstration order, with times): one
+    every half window in each demonstration; H steps = ``horizon`` over the median time
+    step, at most the longest demonstration's length."""
+    if data.t is None:
+        raise TreespecError("train.rollout_iterations: the training data has no times")
+    q = data.q.detach().cpu().numpy()
+    t, index = np.asarray(data.t, float), np.asarray(data.demo_index)
+    demos = [np.nonzero(index == i)[0] for i in dict.fromkeys(index.tolist())]
+    steps = np.concatenate([np.diff(t[rows]) for rows in demos if len(rows) > 1]) \
+        if demos else np.zeros(0)
+    steps = steps[steps > 0]
+    if len(steps) == 0:
+        raise TreespecError("train.rollout_iterations: the demonstrations have no time steps")
+    longest = max(len(rows) for rows in demos)
+    H = int(min(max(1, round(horizon / float(np.median(steps)))), max(1, longest - 1)))
+    stride = max(1, H // 2)
+    starts, targets, dts = [], [], []
+    for rows in demos:
+        if len(rows) < 2:
+            continue
+        x, dt = q[rows], np.diff(t[rows])
+        x = np.concatenate([x, np.repeat(x[-1:], H, 0)])
+        dt = np.concatenate([dt, np.full(H, dt[-1])])
+        for s in range(0, len(rows) - 1, stride):
+            starts.append(x[s])
+            targets.append(x[s + 1:s + H + 1])
+            dts.append(dt[s:s + H])
+    n = len(starts)
+    pad = -n % BLOCK
+    weight = [1.0 / n] * n + [0.0] * pad
+    starts, targets, dts = (a + a[:1] * pad for a in (starts, targets, dts))
+    dtype, device = data.q.dtype, data.q.device
+    tensor = lambda a: torch.as_tensor(np.array(a), dtype=dtype, device=device)  # noqa: E731
+    return Windows(tensor(starts), tensor(targets), tensor(dts), tensor(weight))
+
+
+def velocity_function(modules, nodes: dict[str, AffineNode], goals: dict, eps: float):
+    """qd = pi(q) of the whole policy at a batch of states, (B, d) -> (B, d): the resolve
+    of :func:`policy_velocity` with the nodes' coordinates and Jacobians from their maps."""
+
+    def velocity(q: torch.Tensor) -> torch.Tensor:
+        B, d = q.shape
+        zeros = torch.zeros(B, d, dtype=q.dtype, device=q.device)
+        z = {k: q @ node.A.T + node.c for k, node in nodes.items()}
+        J = {k: node.A.expand(B, *node.A.shape) for k, node in nodes.items()}
+        state = TrainingData(q, zeros, torch.zeros(B, d, d, dtype=q.dtype, device=q.device),
+                             zeros, z, J, goals, np.zeros(0))
+        return policy_velocity(modules, state, eps)
+
+    return velocity
+
+
+def window_loss(step, w: Windows) -> torch.Tensor:
+    """Mean over the windows and their steps of |x(t) - x_demo(t)|^2, Euler through
+    ``step``."""
+    x = w.start
+    total = torch.zeros((), dtype=x.dtype, device=x.device)
+    for h in range(w.target.shape[1]):
+        x = step(x, w.dt[:, h])
+        total = total + (((x - w.target[:, h]) ** 2).sum(-1) * w.weight).sum()
+    return total / w.target.shape[1]
+
+
+def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
+        snapshot) -> tuple[object, list[tuple[int, float]]]:
+    """``iterations`` Adam steps on ``params`` against the window loss of ``velocity``;
+    (``snapshot()`` taken at the lowest loss, [(i, the loss before step i)] with the loss
+    of the last weights as its last entry)."""
+
+    def step(x, dt):
+        return x + dt[:, None] * velocity(x)
+
+    fast = torch.compile(step, dynamic=False) if compile else step
+    opt = torch.optim.Adam(params, lr=lr)
+    history: list[tuple[int, float]] = []
+    best, best_loss = None, float("inf")
+    for i in range(iterations + 1):
+        final = i == iterations
+        with torch.set_grad_enabled(not final):  # the last weights: a forward pass only
+            loss = window_loss(step if final else fast, w)
+        value = float(loss.detach())
+        if not np.isfinite(value):
+            raise TreespecError(f"the rollout phase diverged at iteration {i} (loss {value}); "
+                                f"try a smaller rollout_lr than {lr}")
+        history.append((i, value))
+        if value < best_loss:
+            best, best_loss = snapshot(), value
+        if final:
+            break
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return best, history
