@@ -130,7 +130,7 @@ robot: {dof: 2}
 leaves:
   f: {node: root, type: learned, goal: [0.0, 0.0], layers: 2, features: 16, hidden: [16]}
   hold: {node: root, type: posture, rest: [0.0, 0.0], metric: 0.01}
-train: {demos: demos.npz, epochs: 100, batch_size: 8, patience: 1000, validation: 0.2}
+train: {demos: demos.npz, epochs: 200, batch_size: 8, patience: 1000, validation: 0.2}
 """
 
 
@@ -169,7 +169,7 @@ def test_killed_training_leaves_nothing_that_loads_as_complete(sig, train_dir):
     first = _train(train_dir, "--epochs", "2")
     assert first.wait(timeout=120) == 0, first.communicate()[1][-2000:]
     old = load_weights(train_dir / "out" / "weights.safetensors")
-    proc = _train(train_dir)
+    proc = _train(train_dir)  # 200 epochs: the signal lands long before the last one
     _wait_for(train_dir / "out" / "checkpoint.safetensors", proc)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)

@@ -100,3 +100,52 @@ def test_repr_and_summary(tree, policy):
     s = tree.summary()
     assert "hand [3] <- root: frame_point(panda_hand)" in s
     assert "example-robot-data panda_description/urdf/panda.urdf" in s
+
+
+def test_prepared_parameters_equal_parameters_by_name(tree, policy, rng):
+    """policy(q, P) with P = policy.parameters(...) gives the call by name, on the C and
+    the CasADi path, single and batched; update() changes P in place."""
+    vm = tree.compile(native=False)
+    Q = inside(rng, tree, 20)
+    for p in (policy, vm):
+        P = p.parameters(target=[0.2, -0.4, 0.6])
+        for q in Q[:5]:
+            assert np.array_equal(p(q, P), p(q, target=[0.2, -0.4, 0.6]))
+        assert np.array_equal(p.batch(Q, P), p.batch(Q, target=[0.2, -0.4, 0.6]))
+        assert np.array_equal(p(Q[0], p.parameters()), p(Q[0]))
+        same = P.update(target=np.array([0.1, 0.1, 0.5]))
+        assert same is P
+        assert np.array_equal(p(Q[0], P), p(Q[0], target=[0.1, 0.1, 0.5]))
+        np.testing.assert_array_equal(P.vector, p.params.pack({"target": [0.1, 0.1, 0.5]}))
+        assert "target=[0.1, 0.1, 0.5]" in repr(P)
+    assert np.abs(policy(Q[0], policy.parameters(target=[0.1, 0.1, 0.5]))
+                  - vm(Q[0], target=[0.1, 0.1, 0.5])).max() <= 1e-12
+
+
+def test_prepared_parameters_are_checked(tree, policy):
+    q = np.zeros(7)
+    with pytest.raises(TreespecError, match="unknown parameter 'targte'"):
+        policy.parameters(targte=[0, 0, 0])
+    P = policy.parameters()
+    with pytest.raises(TreespecError, match="'target' has size 3, got 2"):
+        P.update(target=[0, 0])
+    np.testing.assert_array_equal(P.vector, policy.params.defaults)  # a refused update
+    with pytest.raises(TreespecError, match="must be a Parameters object.*got list"):
+        policy(q, [0.1, 0.2, 0.3])
+    # the same tree's policies share the layout; another spec's is refused
+    assert np.array_equal(policy(q, tree.compile(native=False).parameters()), policy(q))
+    other = load(ROOT / "examples" / "planar_reach.yaml").compile(native=False)
+    with pytest.raises(TreespecError, match="made by another policy"):
+        policy(q, other.parameters())
+    with pytest.raises(TreespecError, match=r"parameters by name \(target\) beside"):
+        policy(q, P, target=[0, 0, 0])
+    with pytest.raises(TreespecError, match="must be a Parameters object"):
+        policy.batch(np.zeros((2, 7)), np.zeros(3))
+    bad = policy.parameters(target=[0.1, 0.2, 0.3])
+    bad._vector[0] = np.nan  # as a stray write would: the call reports it, as by name
+    from treespec.errors import NonFiniteError
+
+    with pytest.raises(NonFiniteError, match=r"input \(target\)"):
+        policy(q, bad)
+    with pytest.raises(NonFiniteError, match=r"state 0 of 2.*input \(target\)"):
+        policy.batch(np.zeros((2, 7)), bad)

@@ -7,6 +7,7 @@ data and reads it back (rebuilt from its spec, URDF and weights).
 
 from .compiled import (
     CompilableTree,
+    Parameters,
     Policy,
     build_manifest,
     compilable,
@@ -15,5 +16,5 @@ from .compiled import (
     load_policy,
 )
 
-__all__ = ["CompilableTree", "Policy", "build_manifest", "compilable", "compile_policy", "load",
-           "load_policy"]
+__all__ = ["CompilableTree", "Parameters", "Policy", "build_manifest", "compilable",
+           "compile_policy", "load", "load_policy"]

@@ -27,6 +27,42 @@ from ..tree.weights import apply_weights, load_weights, weights_key
 from .saved import cross_check, read_saved, save_policy
 
 
+class Parameters:
+    """Runtime parameters checked and packed once, for calls that reuse them.
+
+    Made by :meth:`Policy.parameters` and passed as the second argument:
+    ``policy(q, P)``, ``policy.batch(Q, P)``; such a call costs what a call with the
+    defaults costs (the vector is handed to the C as it is). :meth:`update` changes
+    some values in place, with the checks of a call. Update between calls, not while
+    another thread calls with the same object.
+    """
+
+    __slots__ = ("_layout", "_vector", "ptr")
+
+    def __init__(self, layout, vector: np.ndarray):
+        self._layout = layout
+        self._vector = np.zeros(max(layout.size, 1))  # the C reads at least one value
+        self._vector[:layout.size] = vector
+        self.ptr = self._vector.ctypes.data
+
+    @property
+    def vector(self) -> np.ndarray:
+        """A copy of the packed vector (size,), in the policy's parameter layout."""
+        return self._vector[:self._layout.size].copy()
+
+    def update(self, **values) -> Parameters:
+        """Set the named parameters (checked as a call checks them); returns self."""
+        size = self._layout.size
+        self._vector[:size] = self._layout.pack(values, base=self._vector[:size])
+        return self
+
+    def __repr__(self) -> str:
+        v = self._vector
+        return "Parameters(" + ", ".join(
+            f"{p.name}={v[p.offset:p.offset + p.size].tolist()}"
+            for p in self._layout.items.values()) + ")"
+
+
 class Policy:
     """A compiled transform-tree policy.
 
@@ -69,8 +105,27 @@ class Policy:
         return "c" if self._native is not None else "casadi"
 
     # ------------------------------------------------------------- calling
+    def parameters(self, **values) -> Parameters:
+        """``values`` (name -> value, the others at their defaults) checked and packed
+        once: pass the result as ``policy(q, P)`` or ``policy.batch(Q, P)``."""
+        return Parameters(self.params, self.params.pack(values))
+
     def _pvec(self, params: dict) -> np.ndarray:
         return self.params.pack(params) if params else self.params.defaults
+
+    def _prepared(self, prepared, params: dict) -> np.ndarray:
+        """The vector of a Parameters argument, checked to be one made for this policy."""
+        if type(prepared) is not Parameters:
+            raise TreespecError(f"the argument after q must be a Parameters object from "
+                                f"policy.parameters(...), got {type(prepared).__name__}; "
+                                "give parameters by name: policy(q, target=...)")
+        if prepared._layout is not self.params:
+            raise TreespecError("these Parameters were made by another policy; make them with "
+                                "this one's parameters(...)")
+        if params:
+            raise TreespecError(f"parameters by name ({', '.join(params)}) beside a "
+                                "Parameters object: update the object instead")
+        return prepared._vector[:self.params.size]
 
     def _as_q(self, q) -> np.ndarray:
         """q as a float array of shape (dof,), or a TreespecError saying what it is."""
@@ -86,11 +141,18 @@ class Policy:
                                 f"({', '.join(self.joint_names)}); got shape {arr.shape}{hint}")
         return arr
 
-    def __call__(self, q, **params) -> np.ndarray:
-        """qd (dof,) for q (dof,); parameters by name override their defaults."""
+    def __call__(self, q, prepared: Parameters | None = None, /, **params) -> np.ndarray:
+        """qd (dof,) for q (dof,); parameters by name override their defaults, or come
+        packed in ``prepared`` (:meth:`parameters`)."""
         native = self._native
-        if native is None:
-            return self._casadi_one(q, params)
+        if prepared is not None:
+            if type(prepared) is not Parameters or prepared._layout is not self.params \
+                    or params:
+                self._prepared(prepared, params)  # raises, saying which
+            if native is None:
+                return self._casadi_one(q, prepared._vector[:self.params.size])
+        elif native is None:
+            return self._casadi_one(q, self._pvec(params))
         try:  # this thread's buffers (the checks here cost about 0.1 us)
             b = native._local.b
         except AttributeError:
@@ -101,28 +163,29 @@ class Policy:
             b.q[:] = q
         except (AttributeError, TypeError, ValueError):  # a list, a wrong shape, not numbers
             b.q[:] = self._as_q(q)
-        if params:
+        if prepared is not None:
+            rc = native._one(b.pq, prepared.ptr, b.pout)
+        elif params:
             b.p[:self.params.size] = self._pvec(params)
             rc = native._one(b.pq, b.pp, b.pout)
         else:
             rc = native._one(b.pq, native.defaults_ptr, b.pout)
         if rc:
-            raise self._nonfinite(rc, b.q, params)
+            raise self._nonfinite(rc, b.q, self._batch_params(None, prepared, params))
         return b.out.copy()
 
-    def _casadi_one(self, q, params: dict) -> np.ndarray:
-        qv, pv = self._as_q(q), self._pvec(params)
+    def _casadi_one(self, q, pv: np.ndarray) -> np.ndarray:
+        qv = self._as_q(q)
         if not (np.isfinite(qv).all() and np.isfinite(pv).all()):
-            raise self._nonfinite(1, qv, params)
+            raise self._nonfinite(1, qv, pv)
         out = np.asarray(self.functions["policy"](qv, pv)).reshape(-1)
         if not np.isfinite(out).all():
-            raise self._nonfinite(2, qv, params)
+            raise self._nonfinite(2, qv, pv)
         return out
 
-    def _nonfinite(self, status: int, q: np.ndarray, params: dict) -> NonFiniteError:
+    def _nonfinite(self, status: int, q: np.ndarray, pv: np.ndarray) -> NonFiniteError:
         if status == 1:
             bad = [self.joint_names[i] for i in np.flatnonzero(~np.isfinite(q))]
-            pv = self._pvec(params)
             bad += [p.name for p in self.params.items.values()
                     if not np.isfinite(pv[p.offset:p.offset + p.size]).all()]
             return NonFiniteError(f"NaN or infinity in the input ({', '.join(bad)}); the "
@@ -131,28 +194,36 @@ class Policy:
                               "metric with regularization 0, or a formula outside its "
                               "domain); status 2", 2)
 
-    def batch(self, Q, **params) -> np.ndarray:
-        """qd (N, dof) for Q (N, dof). A parameter may be given per state, shape (N, size).
+    def batch(self, Q, prepared: Parameters | None = None, /, **params) -> np.ndarray:
+        """qd (N, dof) for Q (N, dof). A parameter may be given per state, shape (N, size),
+        or all of them packed in ``prepared`` (:meth:`parameters`).
 
         Raises :class:`~treespec.errors.NonFiniteError` for the first state whose input
         or result is not finite; :meth:`batch_status` reports each state instead.
         """
-        out, status = self.batch_status(Q, **params)
+        out, status = self.batch_status(Q, prepared, **params)
         if status is not None and status.any():
             k = int(np.flatnonzero(status)[0])
+            P = self._batch_params(len(status), prepared, params)
             raise NonFiniteError(f"state {k} of {len(status)}: " + str(self._nonfinite(
-                int(status[k]), np.asarray(Q, float)[k], {}).issues[0].message),
-                int(status[k]))
+                int(status[k]), np.asarray(Q, float)[k], P if P.ndim == 1 else P[k]
+            ).issues[0].message), int(status[k]))
         return out
 
-    def batch_status(self, Q, **params) -> tuple[np.ndarray, np.ndarray | None]:
+    def _batch_params(self, n: int | None, prepared, params: dict) -> np.ndarray:
+        if prepared is not None:
+            return self._prepared(prepared, params)
+        return self.params.pack(params, states=n) if params else self.params.defaults
+
+    def batch_status(self, Q, prepared: Parameters | None = None, /,
+                     **params) -> tuple[np.ndarray, np.ndarray | None]:
         """(qd (N, dof), status): each state's status (0 ok, 1 input, 2 result not
         finite; its qd zeroed), or None when all succeeded."""
         Q = self._as_batch(Q)
         n = Q.shape[0]
+        P = self._batch_params(n, prepared, params)
         if n == 0:
             return np.zeros((0, self.dof)), None
-        P = self.params.pack(params, states=n) if params else self.params.defaults
         if self._native is not None:
             return self._native.many(Q, P)
         f = self._maps.get(n)

@@ -40,8 +40,9 @@ class Params:
             if self.items else np.zeros(0)
 
     def pack(self, overrides: dict[str, object] | None = None,
-             states: int | None = None) -> np.ndarray:
-        """The parameter vector (size,) with ``overrides`` (name -> value) applied.
+             states: int | None = None, base: np.ndarray | None = None) -> np.ndarray:
+        """The parameter vector (size,) with ``overrides`` (name -> value) applied to
+        ``base`` (default: the defaults).
 
         With ``states`` = N a value may also be given per state, shape (N, size); the
         result is then (N, size). The one check of runtime parameters: an unknown name,
@@ -49,7 +50,7 @@ class Params:
         is not finite or whose quaternion is not of unit length raise
         :class:`~treespec.errors.TreespecError` saying which.
         """
-        vec = self.defaults.copy()
+        vec = (self.defaults if base is None else base).copy()
         per_state: dict[str, np.ndarray] = {}
         for name, value in (overrides or {}).items():
             p = self.items.get(name)
