@@ -3,16 +3,24 @@
 Side by side in one run, on this machine:
   * YAML -> compiled time (spec + tree + CasADi graph; the C fast path built
     cold, i.e. with an empty cache, and warm, from the cache);
-  * a single call from Python: the policy (ctypes into compiled C), the raw
-    ctypes call with preset buffers (the floor), the CasADi Function call;
-  * batched throughput (states per second, one thread);
-  * Pinocchio's forward kinematics + the same three frame Jacobians through
-    its Python API, as the reference for what one call may cost.
-Prints medians and ratios. Usage: python benchmarks/bench_policy.py
+  * a single call from Python: the policy (ctypes into compiled C) with the
+    defaults, with a parameter by name and with prepared parameters, the raw
+    ctypes call with preset buffers (the floor), the CasADi Function call, the
+    CasADi backend, and Pinocchio's forward kinematics + the same three frame
+    Jacobians through its Python API, the reference for what one call may cost.
+    These alternate in short blocks (``--block`` calls of each per round,
+    ``--rounds`` rounds, the order reversed every other round), so preemption on a
+    shared machine lands in single rounds: the medians and the 10th-90th
+    percentiles of the per-round ratios to ``policy(q)`` are reported;
+  * batched throughput (states per second, one thread).
+Writes the ``bench_policy`` block of docs/performance.md.
+
+    python benchmarks/bench_policy.py [--rounds 60] [--block 50]
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import platform
 import statistics
@@ -22,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from _report import write_block
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "panda_reach.yaml"
@@ -52,7 +61,9 @@ def compile_times() -> dict[str, float]:
             t0 = time.perf_counter()
             tree = compilable(build_tree(load_spec(SPEC)))
             t1 = time.perf_counter()
-            compile_functions(tree)
+            table = compile_functions(tree)  # lazy: each Function is built when looked up
+            for role in table:
+                table[role]
             t2 = time.perf_counter()
             treespec.load(SPEC).compile()
             t3 = time.perf_counter()
@@ -66,16 +77,49 @@ def compile_times() -> dict[str, float]:
     return {k: statistics.median(v) for k, v in out.items()}
 
 
+def alternate(variants: dict, rounds: int, block: int) -> dict[str, dict[str, float]]:
+    """Seconds per call (median of rounds) and the per-round ratios to the first variant
+    (median, 10th and 90th percentile), the variants alternating in blocks of ``block``
+    calls, the order reversed every other round."""
+    times: dict[str, list[float]] = {k: [] for k in variants}
+    for fn in variants.values():  # warm up
+        for _ in range(block):
+            fn()
+    for r in range(rounds):
+        for name in (list(variants) if r % 2 == 0 else list(reversed(variants))):
+            fn = variants[name]
+            t0 = time.perf_counter()
+            for _ in range(block):
+                fn()
+            times[name].append((time.perf_counter() - t0) / block)
+    base = times[next(iter(variants))]
+    out = {}
+    for name, ts in times.items():
+        ratios = [t / b for t, b in zip(ts, base, strict=True)]
+        p10, p90 = np.percentile(ratios, [10, 90])
+        out[name] = {"s": statistics.median(ts), "ratio": statistics.median(ratios),
+                     "p10": float(p10), "p90": float(p90)}
+    return out
+
+
 def main() -> None:
     import treespec
 
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}")
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--rounds", type=int, default=60)
+    parser.add_argument("--block", type=int, default=50)
+    args = parser.parse_args()
+    load = os.getloadavg()[0]
+    machine = (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+               f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d %H:%M')}")
+    print("machine:", machine)
     ct = compile_times()
-    print(f"YAML -> Tree (parse, validate, URDF):      {ct['load'] * 1e3:8.1f} ms")
-    print(f"Tree -> CasADi Functions:                  {ct['graph'] * 1e3:8.1f} ms")
-    print(f"YAML -> Policy, C fast path cold (gcc -O2): {ct['cold'] * 1e3:8.1f} ms")
-    print(f"YAML -> Policy, C fast path cached:         {ct['warm'] * 1e3:8.1f} ms")
+    compile_rows = [("YAML -> Tree (parse, validate, URDF)", ct["load"]),
+                    ("Tree -> CasADi Functions (all of them)", ct["graph"]),
+                    ("YAML -> callable policy, C fast path built cold (gcc -O2)", ct["cold"]),
+                    ("YAML -> callable policy, C fast path from the cache", ct["warm"])]
+    for what, t in compile_rows:
+        print(f"{what:60s} {t * 1e3:8.1f} ms")
 
     tree = treespec.load(SPEC)
     policy = tree.compile()
@@ -87,13 +131,8 @@ def main() -> None:
     native = policy._native
     b = native.buffers()
     b.q[:] = q
-    raw = (native._one, (b.pq, native.defaults_ptr, b.pout))
-    n = 100_000
-    t_policy = timeit(lambda: policy(q), n)
-    t_param = timeit(lambda: policy(q, target=[0.4, 0.2, 0.3]), n // 10)
-    t_raw = timeit(lambda: raw[0](*raw[1]), n)
-    t_casadi = timeit(lambda: f(q, P), n // 20)
-    t_vm = timeit(lambda: vm(q), n // 20)
+    one, args_raw = native._one, (b.pq, native.defaults_ptr, b.pout)
+    prepared = policy.parameters(target=[0.4, 0.2, 0.3])
 
     model = tree.robot.model
     data = model.createData()
@@ -107,7 +146,17 @@ def main() -> None:
             pin.updateFramePlacement(model, data, fid)
             pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
 
-    t_pin = timeit(pinocchio_fk_jacobians, n // 10)
+    variants = {
+        "`policy(q)` from Python (ctypes into the generated C)": lambda: policy(q),
+        "`policy(q, target=[...])` (checks and packs the parameter)":
+            lambda: policy(q, target=[0.4, 0.2, 0.3]),
+        "`policy(q, P)`, P = `policy.parameters(target=[...])`": lambda: policy(q, prepared),
+        "raw ctypes call with preset buffers (the floor)": lambda: one(*args_raw),
+        "CasADi `Function` call (SX virtual machine)": lambda: f(q, P),
+        "`policy(q)` with the CasADi backend (no C compiler)": lambda: vm(q),
+        "Pinocchio Python: FK + the 3 frame Jacobians": pinocchio_fk_jacobians,
+    }
+    single = alternate(variants, args.rounds, args.block)
 
     Q = rng.uniform(tree.robot.lower + 0.1, tree.robot.upper - 0.1, size=(200_000, 7))
     t_batch = timeit(lambda: policy.batch(Q), 1, repeat=5) / len(Q)
@@ -115,23 +164,32 @@ def main() -> None:
     Qs = Q[:10_000].T.copy()
     t_map = timeit(lambda: fmap(Qs, P), 1, repeat=5) / 10_000
 
-    print(f"\nsingle call from Python (median of 7 x {n}):")
-    print(f"  policy(q), C fast path:                 {t_policy * 1e6:7.2f} us")
-    print(f"  policy(q, target=...) (packs params):   {t_param * 1e6:7.2f} us")
-    print(f"  raw ctypes call, preset buffers:        {t_raw * 1e6:7.2f} us  "
-          f"(conversion overhead {(t_policy - t_raw) * 1e6:.2f} us)")
-    print(f"  CasADi Function call (SX VM):           {t_casadi * 1e6:7.2f} us")
-    print(f"  policy(q), casadi backend:              {t_vm * 1e6:7.2f} us")
-    print(f"  Pinocchio FK + 3 frame Jacobians:       {t_pin * 1e6:7.2f} us")
-    print("batched, one thread:")
-    print(f"  policy.batch (C loop), 200k states:     {1 / t_batch / 1e6:7.2f} M states/s")
-    print(f"  CasADi map (serial), 10k states:        {1 / t_map / 1e6:7.2f} M states/s")
-    print("ratios:")
-    print(f"  Pinocchio FK+J / policy(q):             {t_pin / t_policy:7.2f}x")
-    print(f"  CasADi call / policy(q):                {t_casadi / t_policy:7.2f}x")
-    print(f"  policy(q) / batched per state:          {t_policy / t_batch:7.2f}x")
-    print(f"  batch / CasADi map throughput:          {t_map / t_batch:7.2f}x")
-    print(f"graph: {f.n_instructions()} SX instructions")
+    lines = ["| what | measured | ratio to `policy(q)` (median of rounds, 10th-90th "
+             "percentile) |", "|---|---|---|"]
+    lines += [f"| {what} | {t * 1e3:.1f} ms | |" for what, t in compile_rows]
+    for name, r in single.items():
+        lines.append(f"| {name} | {r['s'] * 1e6:.2f} us | {r['ratio']:.2f} "
+                     f"({r['p10']:.2f}-{r['p90']:.2f}) |")
+        print(f"{name:62s} {r['s'] * 1e6:8.2f} us  {r['ratio']:6.2f} "
+              f"({r['p10']:.2f}-{r['p90']:.2f})")
+    lines.append(f"| `policy.batch(Q)`, 200k states, one thread | {1 / t_batch / 1e6:.2f} M "
+                 f"states/s | {t_batch / single[next(iter(single))]['s']:.3f} per state |")
+    lines.append(f"| CasADi `map` (serial), 10k states | {1 / t_map / 1e6:.2f} M states/s | |")
+    print(f"policy.batch: {1 / t_batch / 1e6:.2f} M states/s; CasADi map: "
+          f"{1 / t_map / 1e6:.2f} M states/s; {f.n_instructions()} SX instructions")
+    block = (f"`python benchmarks/bench_policy.py --rounds {args.rounds} --block {args.block}` on "
+             f"{machine}, load average {load:.1f} (before) / {os.getloadavg()[0]:.1f} (after); "
+             f"CasADi {ca_version()}, Pinocchio {pin.__version__}; {f.n_instructions()} SX "
+             "instructions. Compile figures: medians of 5; single calls: "
+             f"{args.block} calls of each per round, alternating; batches: best of 5.\n\n"
+             + "\n".join(lines))
+    write_block(ROOT / "docs" / "performance.md", "bench_policy", block, "Performance")
+
+
+def ca_version() -> str:
+    import casadi
+
+    return casadi.__version__
 
 
 if __name__ == "__main__":
