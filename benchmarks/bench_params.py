@@ -18,15 +18,16 @@ The results go to docs/performance.md (its ``bench_params`` block).
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import platform
-import statistics
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 from _report import write_block
+from _timing import alternate
 
 ROOT = Path(__file__).resolve().parents[1]
 SPHERES = 4
@@ -75,39 +76,24 @@ def measure(rounds: int, block: int) -> dict:
     lists = values(rng)
     arrays = {k: np.asarray(v, float) for k, v in lists.items()}  # the same values
     P = policy.parameters(**arrays)
-    goals = rng.uniform(0.3, 0.6, (block, 3))
+    moving = policy.parameters(**arrays)
+    goals = itertools.cycle(rng.uniform(0.3, 0.6, (64, 3)))
     assert np.array_equal(policy(q, P), policy(q, **lists))
     assert np.array_equal(policy(q, **arrays), policy(q, **lists))
 
-    def moving():
-        for g in goals:
-            P.update(target=g)
-            policy(q, P)
+    def move():
+        moving.update(target=next(goals))
+        policy(q, moving)
 
     variants = {
-        "defaults": lambda: [policy(q) for _ in range(block)],
-        "by name, lists": lambda: [policy(q, **lists) for _ in range(block)],
-        "by name, arrays": lambda: [policy(q, **arrays) for _ in range(block)],
-        "prepared": lambda: [policy(q, P) for _ in range(block)],
-        "prepared, goal updated each call": moving,
+        "defaults": lambda: policy(q),
+        "by name, lists": lambda: policy(q, **lists),
+        "by name, arrays": lambda: policy(q, **arrays),
+        "prepared": lambda: policy(q, P),
+        "prepared, goal updated each call": move,
     }
-    times: dict[str, list[float]] = {k: [] for k in variants}
-    for _ in range(3):  # warm up
-        for fn in variants.values():
-            fn()
-    for r in range(rounds):
-        order = list(variants) if r % 2 == 0 else list(reversed(variants))
-        for name in order:
-            t0 = time.perf_counter()
-            variants[name]()
-            times[name].append((time.perf_counter() - t0) / block)
-    base = times["defaults"]
-    out = {}
-    for name, ts in times.items():
-        ratios = [t / b for t, b in zip(ts, base, strict=True)]
-        q10, q90 = np.percentile(ratios, [10, 90])
-        out[name] = {"us": 1e6 * statistics.median(ts), "ratio": statistics.median(ratios),
-                     "p10": float(q10), "p90": float(q90)}
+    out = {name: {"us": 1e6 * r["s"], **r} for name, r in
+           alternate(variants, rounds, block).items()}
     out["_parameters"] = len(policy.params.items)
     return out
 

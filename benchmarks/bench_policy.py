@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 from _report import write_block
+from _timing import alternate
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "panda_reach.yaml"
@@ -75,31 +76,6 @@ def compile_times() -> dict[str, float]:
         out["warm"].append(t4 - t3)
     os.environ.pop("TREESPEC_CACHE")
     return {k: statistics.median(v) for k, v in out.items()}
-
-
-def alternate(variants: dict, rounds: int, block: int) -> dict[str, dict[str, float]]:
-    """Seconds per call (median of rounds) and the per-round ratios to the first variant
-    (median, 10th and 90th percentile), the variants alternating in blocks of ``block``
-    calls, the order reversed every other round."""
-    times: dict[str, list[float]] = {k: [] for k in variants}
-    for fn in variants.values():  # warm up
-        for _ in range(block):
-            fn()
-    for r in range(rounds):
-        for name in (list(variants) if r % 2 == 0 else list(reversed(variants))):
-            fn = variants[name]
-            t0 = time.perf_counter()
-            for _ in range(block):
-                fn()
-            times[name].append((time.perf_counter() - t0) / block)
-    base = times[next(iter(variants))]
-    out = {}
-    for name, ts in times.items():
-        ratios = [t / b for t, b in zip(ts, base, strict=True)]
-        p10, p90 = np.percentile(ratios, [10, 90])
-        out[name] = {"s": statistics.median(ts), "ratio": statistics.median(ratios),
-                     "p10": float(p10), "p90": float(p90)}
-    return out
 
 
 def main() -> None:

@@ -1,0 +1,39 @@
+"""Timing variants side by side on a shared, noisy machine.
+
+The variants alternate in short blocks (tens of calls each per round, the order
+reversed every other round), so a preemption lands in one round of one variant;
+what is reported is the median of the per-round ratios to the first variant, with
+its 10th and 90th percentiles.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+
+def alternate(variants: dict, rounds: int, block: int) -> dict[str, dict[str, float]]:
+    """{name: {"s": seconds per call (median of rounds), "ratio", "p10", "p90": the
+    per-round ratio to the first variant}} for ``variants`` (name -> a callable making
+    one call), alternating in blocks of ``block`` calls for ``rounds`` rounds."""
+    times: dict[str, list[float]] = {k: [] for k in variants}
+    for fn in variants.values():  # warm up
+        for _ in range(block):
+            fn()
+    for r in range(rounds):
+        for name in (list(variants) if r % 2 == 0 else list(reversed(variants))):
+            fn = variants[name]
+            t0 = time.perf_counter()
+            for _ in range(block):
+                fn()
+            times[name].append((time.perf_counter() - t0) / block)
+    base = times[next(iter(variants))]
+    out = {}
+    for name, ts in times.items():
+        ratios = [t / b for t, b in zip(ts, base, strict=True)]
+        p10, p90 = np.percentile(ratios, [10, 90])
+        out[name] = {"s": statistics.median(ts), "ratio": statistics.median(ratios),
+                     "p10": float(p10), "p90": float(p90)}
+    return out
