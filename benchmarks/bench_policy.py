@@ -12,7 +12,8 @@ Side by side in one run, on this machine:
     ``--rounds`` rounds, the order reversed every other round), so preemption on a
     shared machine lands in single rounds: the medians and the 10th-90th
     percentiles of the per-round ratios to ``policy(q)`` are reported;
-  * batched throughput (states per second, one thread).
+  * batched throughput (states per second), on one thread and on every CPU
+    (``policy.threads``), alternating in 12 rounds.
 Writes the ``bench_policy`` block of docs/performance.md.
 
     python benchmarks/bench_policy.py [--rounds 60] [--block 50]
@@ -80,6 +81,7 @@ def compile_times() -> dict[str, float]:
 
 def main() -> None:
     import treespec
+    from treespec.backend.native import usable_cpus
 
     parser = argparse.ArgumentParser()
     parser.add_argument("--rounds", type=int, default=60)
@@ -135,7 +137,18 @@ def main() -> None:
     single = alternate(variants, args.rounds, args.block)
 
     Q = rng.uniform(tree.robot.lower + 0.1, tree.robot.upper - 0.1, size=(200_000, 7))
-    t_batch = timeit(lambda: policy.batch(Q), 1, repeat=5) / len(Q)
+
+    def batch_on(threads):
+        def run():
+            policy.threads = threads
+            policy.batch(Q)
+        return run
+
+    cpus = usable_cpus()
+    batches = alternate({"one thread": batch_on(1), "all": batch_on(None)}, 12, 1)
+    policy.threads = None
+    t_batch = batches["one thread"]["s"] / len(Q)
+    t_all = batches["all"]["s"] / len(Q)
     fmap = f.map(10_000, "serial")
     Qs = Q[:10_000].T.copy()
     t_map = timeit(lambda: fmap(Qs, P), 1, repeat=5) / 10_000
@@ -150,7 +163,13 @@ def main() -> None:
               f"({r['p10']:.2f}-{r['p90']:.2f})")
     lines.append(f"| `policy.batch(Q)`, 200k states, one thread | {1 / t_batch / 1e6:.2f} M "
                  f"states/s | {t_batch / single[next(iter(single))]['s']:.3f} per state |")
+    b = batches["all"]
+    lines.append(f"| `policy.batch(Q)`, 200k states, {cpus} threads (`policy.threads` None) | "
+                 f"{1 / t_all / 1e6:.2f} M states/s | {1 / b['ratio']:.2f}x one thread's speed "
+                 f"(median of 12 alternating rounds; {1 / b['p90']:.2f}-{1 / b['p10']:.2f}) |")
     lines.append(f"| CasADi `map` (serial), 10k states | {1 / t_map / 1e6:.2f} M states/s | |")
+    print(f"policy.batch on {cpus} threads: {1 / t_all / 1e6:.2f} M states/s, "
+          f"{1 / b['ratio']:.2f}x one thread")
     print(f"policy.batch: {1 / t_batch / 1e6:.2f} M states/s; CasADi map: "
           f"{1 / t_map / 1e6:.2f} M states/s; {f.n_instructions()} SX instructions")
     block = (f"`python benchmarks/bench_policy.py --rounds {args.rounds} --block {args.block}` on "

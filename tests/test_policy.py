@@ -149,3 +149,46 @@ def test_prepared_parameters_are_checked(tree, policy):
         policy(q, bad)
     with pytest.raises(NonFiniteError, match=r"state 0 of 2.*input \(target\)"):
         policy.batch(np.zeros((2, 7)), bad)
+
+
+def test_batches_split_over_threads_equal_one_thread(tree, policy, rng, tmp_path):
+    """A batch big enough to be split gives the one-thread result to the bit, per-state
+    parameters and failing states in any part included; a forked child can batch too."""
+    import os
+
+    n = 3 * 2048 + 5  # three parts of a split over 3 threads
+    Q = inside(rng, tree, n)
+    Q[[0, 2048, 2049, n - 1], 1] = np.nan  # failing states at the parts' edges
+    targets = rng.uniform(-0.5, 0.5, size=(n, 3))
+    policy.threads = 1
+    try:
+        one, s_one = policy.batch_status(Q, target=targets)
+        policy.threads = 3
+        split, s_split = policy.batch_status(Q, target=targets)
+    finally:
+        policy.threads = None
+    assert np.array_equal(one, split) and np.array_equal(s_one, s_split)
+    assert np.flatnonzero(s_split).tolist() == [0, 2048, 2049, n - 1]
+    small, _ = policy.batch_status(Q[3:2047], target=targets[3:2047])  # too small to split
+    assert np.array_equal(small, one[3:2047])
+
+    good = Q[np.flatnonzero(s_one == 0)][:2 * 2048 + 5]
+    parent = policy.batch(good)  # the parent's pool has run; a forked child makes its own
+    pid = os.fork()
+    if pid == 0:  # the child: batch on 2 threads, save, leave at once
+        try:
+            policy.threads = 2
+            np.save(tmp_path / "child.npy", policy.batch(good))
+        finally:
+            os._exit(0)
+    import signal
+    import time
+
+    t0 = time.monotonic()
+    while (done := os.waitpid(pid, os.WNOHANG))[0] == 0:
+        if time.monotonic() - t0 > 60:  # a child waiting on the parent's dead pool
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            raise AssertionError("the forked child's batch did not finish")
+        time.sleep(0.02)
+    assert done[1] == 0 and np.array_equal(np.load(tmp_path / "child.npy"), parent)

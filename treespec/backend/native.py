@@ -244,10 +244,14 @@ class NativeFunction:
         """Status of qd = f(b.q, params) into b.out (0 ok, 1 input, 2 result not finite)."""
         return self._one(b.pq, params_ptr, b.pout)
 
-    def many(self, Q: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    def many(self, Q: np.ndarray, P: np.ndarray,
+             threads: int = 1) -> tuple[np.ndarray, np.ndarray | None]:
         """Q (N, n_in); P (n_par,) shared or (N, n_par) per state -> (out (N, n_out), status).
 
-        ``status`` is None when every state succeeded, else each state's status.
+        ``status`` is None when every state succeeded, else each state's status. With
+        ``threads`` > 1 a batch of at least 2 x CHUNK states is split into that many
+        consecutive parts (each at least CHUNK states), run at once on a shared pool:
+        the C loop keeps its workspace on the stack, and ctypes lets go of the GIL.
         """
         Q = np.ascontiguousarray(Q, dtype=float)
         n = Q.shape[0]
@@ -257,6 +261,40 @@ class NativeFunction:
             P = np.zeros(1)
         out = np.empty((n, self.n_out))
         status = np.empty(n, dtype=np.intc)
-        failed = self._many(Q.ctypes.data, P.ctypes.data, stride, out.ctypes.data, n,
-                            status.ctypes.data)
+        parts = min(threads, n // CHUNK)
+        if parts < 2:
+            failed = self._many(Q.ctypes.data, P.ctypes.data, stride, out.ctypes.data, n,
+                                status.ctypes.data)
+            return out, (status if failed else None)
+        bounds = np.linspace(0, n, parts + 1).astype(np.int64)
+        f8, i4 = Q.itemsize, status.itemsize
+        jobs = [_pool().submit(self._many, Q.ctypes.data + a * self.n_in * f8,
+                               P.ctypes.data + a * stride * f8, stride,
+                               out.ctypes.data + a * self.n_out * f8, b - a,
+                               status.ctypes.data + a * i4)
+                for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True)]
+        failed = sum(job.result() for job in jobs)  # the arrays live until every part is done
         return out, (status if failed else None)
+
+
+CHUNK = 2048  # the fewest states a batch's part runs, so a thread's start-up is < 5 %
+
+
+@cache
+def _pool():
+    """The process's pool for batches: one worker per CPU this process may use."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    return ThreadPoolExecutor(max_workers=usable_cpus(), thread_name_prefix="treespec-batch")
+
+
+if hasattr(os, "register_at_fork"):  # a forked child has none of the pool's threads
+    os.register_at_fork(after_in_child=_pool.cache_clear)
+
+
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity where the system reports it)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)

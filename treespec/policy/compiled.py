@@ -19,7 +19,7 @@ import numpy as np
 from .._version import __version__
 from ..backend.blocks import compile_functions
 from ..backend.codegen import DeployedC, deployed_c, export_c
-from ..backend.native import NativeFunction, build_native
+from ..backend.native import NativeFunction, build_native, usable_cpus
 from ..errors import NativeBuildError, NonFiniteError, TreespecError, TreespecWarning, did_you_mean
 from ..spec import load_spec
 from ..tree.build import Tree, build_tree
@@ -75,7 +75,9 @@ class Policy:
     parameters their names and sizes. NaN or infinity in q or the parameters, or
     in the result, raise :class:`~treespec.errors.NonFiniteError` with the
     exported C's status (1 input, 2 result), on the C and the CasADi path alike.
-    A policy may be called from several threads at once.
+    A policy may be called from several threads at once. ``threads``: on the C path a
+    batch of at least 4096 states is split over this many threads (default None: every
+    CPU the process may use; 1: the calling thread only); the results are the same.
     """
 
     def __init__(self, tree: Tree, functions: Mapping[str, ca.Function], manifest: dict,
@@ -92,6 +94,9 @@ class Policy:
         self._native = native
         self.native_message = native_message
         self._maps: dict[int, ca.Function] = {}
+        # batches of at least 2 x 2048 states on the C path run on this many threads
+        # (None: every CPU this process may use; 1: the calling thread only)
+        self.threads: int | None = None
 
     def deployed_c(self) -> DeployedC:
         """The deployed policy's C text (generated once): what the export writes and the
@@ -225,7 +230,7 @@ class Policy:
         if n == 0:
             return np.zeros((0, self.dof)), None
         if self._native is not None:
-            return self._native.many(Q, P)
+            return self._native.many(Q, P, self.threads or usable_cpus())
         f = self._maps.get(n)
         if f is None:
             f = self._maps[n] = self.functions["policy"].map(n, "serial")
