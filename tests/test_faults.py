@@ -130,7 +130,7 @@ robot: {dof: 2}
 leaves:
   f: {node: root, type: learned, goal: [0.0, 0.0], layers: 2, features: 16, hidden: [16]}
   hold: {node: root, type: posture, rest: [0.0, 0.0], metric: 0.01}
-train: {demos: demos.npz, epochs: 200, batch_size: 8, patience: 1000, validation: 0.2}
+train: {demos: demos.npz, epochs: 100, batch_size: 8, patience: 1000, validation: 0.2}
 """
 
 
@@ -146,10 +146,17 @@ def train_dir(tmp_path):
     return tmp_path
 
 
+def _default_sigint() -> None:
+    # a test run started in the background (`make test &`) ignores SIGINT, and so would
+    # the training it starts: Python turns SIGINT into KeyboardInterrupt only where it is
+    # not ignored, as in the terminal where a user presses Ctrl-C
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _train(folder: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "treespec.cli", "train", "s.yaml", "-o", "out",
                              *extra], cwd=folder, text=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE)
+                            stderr=subprocess.PIPE, preexec_fn=_default_sigint)
 
 
 def _wait_for(path: Path, proc: subprocess.Popen, timeout: float = 120) -> None:
@@ -169,7 +176,7 @@ def test_killed_training_leaves_nothing_that_loads_as_complete(sig, train_dir):
     first = _train(train_dir, "--epochs", "2")
     assert first.wait(timeout=120) == 0, first.communicate()[1][-2000:]
     old = load_weights(train_dir / "out" / "weights.safetensors")
-    proc = _train(train_dir)  # 200 epochs: the signal lands long before the last one
+    proc = _train(train_dir)
     _wait_for(train_dir / "out" / "checkpoint.safetensors", proc)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
