@@ -422,12 +422,8 @@ def _rollout_phase(config, tree, data, rollout, best_state: Weights, state: _Sta
     best, history = rollout_phase.run(
         params, velocity, windows, config.rollout_iterations, config.rollout_lr,
         config.compile, lambda: _weights_file(tree, config, modules, None, state))
-    tmp = out / ".rollout.csv.part"
-    with tmp.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["iteration", "window_loss", "run"])
-        w.writerows((i, v, state.run) for i, v in history)
-    os.replace(tmp, out / "rollout.csv")
+    _write_csv(out / "rollout.csv", ["iteration", "window_loss", "run"],
+               ((i, v, state.run) for i, v in history))
     return best, history
 
 
@@ -483,13 +479,19 @@ def _epochs(config, data, val_data, train_idx, rng, opt, schedule, objective, st
     return best_state
 
 
-def _write_curve(out: Path, history, lrs, run: str) -> None:
-    tmp = out / ".loss.csv.part"
+def _write_csv(path: Path, header: list[str], rows) -> None:
+    """``header`` and ``rows`` into ``path``, written under a temporary name and renamed."""
+    tmp = path.with_name(f".{path.name}.part")
     with tmp.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["epoch", "train", "validation", "lr", "run"])
-        w.writerows((*h, lr, run) for h, lr in zip(history, lrs, strict=True))
-    os.replace(tmp, out / "loss.csv")
+        w.writerow(header)
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
+def _write_curve(out: Path, history, lrs, run: str) -> None:
+    _write_csv(out / "loss.csv", ["epoch", "train", "validation", "lr", "run"],
+               ((*h, lr, run) for h, lr in zip(history, lrs, strict=True)))
     try:
         import matplotlib
 
