@@ -6,6 +6,9 @@
 # does (the paper's quadratic one slows down all the way in; docs/learning.md). Its length
 # starts at 0.5, about the size of the shapes: 0.05 let the rollouts of two shapes run away
 # from the demonstrations (docs/results-lasa.md).
+# The latent metric is a multiple of the identity at the goal (goal_isotropic): the
+# rollouts then close in on the goal at one rate from every side instead of passing it
+# and coming back late (docs/learning.md#metric-form).
 # Training: small batches (the number of Adam steps matters more than their size here),
 # the learning rate decaying from 5e-3 to 1e-5 over 150 epochs, and torch.compile
 # (about 3x faster epochs on CPU; see docs/results-lasa.md); then 60 steps of rollout
@@ -16,7 +19,8 @@ name: lasa
 robot: {dof: 2}
 root: {regularization: 0.0}
 leaves:
-  flow: {node: root, type: learned, goal: [0.0, 0.0], potential: soft, potential_length: 0.5}
+  flow: {node: root, type: learned, goal: [0.0, 0.0], potential: soft, potential_length: 0.5,
+         metric_form: goal_isotropic}
 train:
   epochs: 150
   lr: 5.0e-3

@@ -65,10 +65,11 @@ def test_analytic_jacobian_equals_autograd(n):
         assert (J[b] - J_ad).abs().max() <= 1e-12
 
 
+@pytest.mark.parametrize("form", ["cholesky", "goal_isotropic"])
 @pytest.mark.parametrize("extra", POTENTIALS, ids=["quadratic", "soft"])
 @pytest.mark.parametrize("n", [1, 2, 3])
-def test_torch_leaf_equals_casadi_leaf(n, extra):
-    spec = random_spec(n, **extra)
+def test_torch_leaf_equals_casadi_leaf(n, extra, form):
+    spec = random_spec(n, metric_form=form, **extra)
     W = random_weights(spec, n, 5)
     module = LearnedLeafModule(spec, n, W)
     rng = np.random.default_rng(6)
@@ -80,8 +81,13 @@ def test_torch_leaf_equals_casadi_leaf(n, extra):
     w, J = chain(z, W, spec, n)
     w_goal, _ = chain(ca.MX(ca.DM(goal)), W, spec, n, jacobian=False)
     L = metric_factor(w, W, spec, n)
+    if form == "goal_isotropic":  # a I + B B^T written out here, B = L - L(w*)
+        Lg = metric_factor(w_goal, W, spec, n)
+        Md = ca.sumsqr(Lg) / n * ca.MX.eye(n) + (L - Lg) @ (L - Lg).T
+    else:
+        Md = L @ L.T
     grad, phi = potential(w - w_goal, W, spec)
-    f = ca.Function("leaf", [z], [-J.T @ grad, J.T @ L @ L.T @ J, phi])
+    f = ca.Function("leaf", [z], [-J.T @ grad, J.T @ Md @ J, phi])
     for i in range(len(Z)):
         p, M, phi = (np.asarray(x) for x in f(Z[i]))
         assert np.abs(p.ravel() - p_t[i]).max() <= 1e-10
@@ -89,6 +95,43 @@ def test_torch_leaf_equals_casadi_leaf(n, extra):
         assert abs(phi.item() - phi_t[i]) <= 1e-10
     # module.weights() gives back the arrays it was built from
     assert all(np.array_equal(module.weights()[k], W[k]) for k in W)
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_goal_isotropic_metric_is_a_multiple_of_the_identity_at_the_goal(n):
+    """M_d(w*) = (|L(w*)|_F^2 / n) I, M_d positive definite elsewhere; and the leaf's own
+    velocity M^-1 p near the goal is -(a l)^-1 (z - z*) to first order, by central
+    differences at z*, whatever the chain's Jacobian there (the Cholesky form's is not:
+    checked on the same weights)."""
+    rates = {}
+    for form in ("goal_isotropic", "cholesky"):
+        spec = random_spec(n, metric_form=form, potential="soft", potential_length=0.3)
+        W = random_weights(spec, n, 11)
+        rng = np.random.default_rng(12)
+        W["metric.Wd"] = W["metric.Wd"] + rng.normal(0, 0.5, W["metric.Wd"].shape)
+        W["metric.Wo"] = W["metric.Wo"] + rng.normal(0, 0.5, W["metric.Wo"].shape)
+        module = LearnedLeafModule(spec, n, W)
+        goal = torch.as_tensor(rng.normal(size=n), dtype=DTYPE)
+        w_goal, J = module.chain(goal[None])
+        L = module.metric.factor(w_goal)[0]
+        a = float((L**2).sum().detach()) / n
+        if form == "goal_isotropic":
+            Md = module.metric(w_goal, w_goal)[0]
+            assert torch.allclose(Md, a * torch.eye(n, dtype=DTYPE), atol=1e-13)
+            w = torch.as_tensor(rng.normal(scale=2.0, size=(128, n)), dtype=DTYPE)
+            assert torch.linalg.eigvalsh(module.metric(w, w_goal)).min() > 0
+        h = 1e-6
+        A = torch.stack([(module.velocity(goal[None] + h * e, goal) -
+                          module.velocity(goal[None] - h * e, goal))[0] / (2 * h)
+                         for e in torch.eye(n, dtype=DTYPE)], dim=1)
+        rates[form] = A
+        assert torch.linalg.cond(J[0]) > 1.5  # the chain is far from a rotation here
+    length = 0.3
+    iso = rates["goal_isotropic"]
+    assert torch.allclose(iso, -torch.eye(n, dtype=DTYPE) / (a * length), rtol=1e-5, atol=1e-6)
+    chol = rates["cholesky"]
+    assert (chol - torch.diagonal(chol).mean() * torch.eye(n, dtype=DTYPE)).abs().max() > 0.05 * \
+        chol.abs().max()
 
 
 @pytest.mark.parametrize("extra", POTENTIALS, ids=["quadratic", "soft"])

@@ -33,8 +33,17 @@ leaves:
 """
 
 
-def test_c_leaves_equal_mx_leaves():
-    tree = tree_from_text(SPEC)
+# the goal-isotropic metric with a parameter goal (l3: L(w*) from the goal's chain each
+# call) and a constant one (l6: L(w*) a table)
+ISOTROPIC = SPEC.replace("potential: soft,", "potential: soft, metric_form: goal_isotropic,") \
+    .replace("layers: 2, features: 30}", "layers: 2, features: 30, metric_form: goal_isotropic}")
+
+
+@pytest.mark.parametrize("text", [SPEC, ISOTROPIC], ids=["cholesky", "goal_isotropic"])
+def test_c_leaves_equal_mx_leaves(text):
+    tree = tree_from_text(text)
+    forms = {k: leaf.spec.metric_form for k, leaf in tree.leaves.items() if leaf.learnable}
+    assert list(forms.values()).count("goal_isotropic") == (2 if text is ISOTROPIC else 0)
     for i, leaf in enumerate(tree.leaves.values()):
         if leaf.learnable:
             leaf.set_weights(random_weights(leaf.spec, leaf.dim, i))

@@ -59,7 +59,7 @@ def dense_sparsity(rows: int, cols: int) -> list[int]:
 
 def leaf_source(prefix: str, leaf, n_par: int) -> str:
     """C source of one learned leaf; the entry point is ``prefix`` (CasADi's ABI)."""
-    from ..tree.leaves.learned import soft_length, split
+    from ..tree.leaves.learned import metric_factor, soft_length, split
 
     spec, n, W = leaf.spec, leaf.dim, leaf.weights
     D, M, na = spec.features, spec.layers, n // 2
@@ -79,9 +79,29 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     for k in ("Wd", "bd", "Wo", "bo"):
         src.append(c_table(f"{prefix}_{k}", W[f"metric.{k}"]))
     goal_const = leaf.goal.param is None
+    isotropic = spec.metric_form == "goal_isotropic"
     if goal_const:
-        src.append(c_table(f"{prefix}_wgoal", leaf.latent(leaf.goal.const)))
+        w_goal = leaf.latent(leaf.goal.const)
+        src.append(c_table(f"{prefix}_wgoal", w_goal))
+        if isotropic:  # L(w*), row-major
+            src.append(c_table(f"{prefix}_Lg", np.asarray(
+                metric_factor(ca.DM(w_goal), W, spec, n))))
     sizes = [n, *hidden]
+    if not isotropic:
+        metric = (f"  for (r = 0; r < {n}; ++r)\n    for (c = 0; c < {n}; ++c) {{\n"
+                  f"      double acc = 0.0;\n"
+                  f"      for (k = 0; k < {n}; ++k) acc += L[r * {n} + k] * L[c * {n} + k];\n"
+                  f"      Md[r * {n} + c] = acc;\n    }}\n")
+    else:  # a I + B B^T, B = L - L(w*), a = |L(w*)|_F^2 / n
+        lg = (f"    const double *Lg = {prefix}_Lg;\n" if goal_const else
+              f"    double Lg[{n * n}];\n    {prefix}_factor(wg, Lg);\n")
+        metric = (f"  {{\n{lg}    double a = 0.0;\n"
+                  f"    for (r = 0; r < {n * n}; ++r) {{ a += Lg[r] * Lg[r]; L[r] -= Lg[r]; }}\n"
+                  f"    a /= {n}.0;\n"
+                  f"    for (r = 0; r < {n}; ++r)\n      for (c = 0; c < {n}; ++c) {{\n"
+                  f"        double acc = r == c ? a : 0.0;\n"
+                  f"        for (k = 0; k < {n}; ++k) acc += L[r * {n} + k] * L[c * {n} + k];\n"
+                  f"        Md[r * {n} + c] = acc;\n      }}\n  }}\n")
     mlp = []
     for i in range(len(hidden)):
         inp = "w" if i == 0 else f"h{i - 1}"
@@ -114,7 +134,9 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
         "SCALE": repr(float(np.sqrt(2.0 / D))), "EPS": repr(float(spec.metric_eps)),
         "HIDDEN_DECL": " ".join(f"double h{i}[{h}];" for i, h in enumerate(hidden)),
         "MLP": "".join(mlp), "LAST": last, "HLAST": str(hidden[-1]), "GOAL": goal,
-        "POTENTIAL": potential,
+        "POTENTIAL": potential, "METRIC": metric,
+        "METRIC_FORM": "a I + B B^T, B = L - L(w*), a = |L(w*)|^2 / n" if isotropic
+        else "L L^T",
         "NOFF": str(n * (n - 1) // 2), "NPAR": str(n_par),
         "SP_Z": sparsity_text(n, 1), "SP_P": sparsity_text(n_par, 1),
         "SP_PO": sparsity_text(n, 1), "SP_M": sparsity_text(n, n),

@@ -117,7 +117,8 @@ class CouplingChain(nn.Module):
 
 
 class CholeskyMetric(nn.Module):
-    """M(w) = L L^T: a ReLU MLP trunk, a diagonal head |.| + eps and an off-diagonal head."""
+    """M(w) = L L^T (or goal-isotropic, see ``forward``): L from a ReLU MLP trunk, a
+    diagonal head |.| + eps and an off-diagonal head."""
 
     def __init__(self, spec, n: int, weights: dict[str, np.ndarray]):
         super().__init__()
@@ -139,9 +140,17 @@ class CholeskyMetric(nn.Module):
             L[:, self.rows, self.cols] = off
         return L
 
-    def forward(self, w: torch.Tensor) -> torch.Tensor:
+    def forward(self, w: torch.Tensor, w_goal: torch.Tensor | None = None) -> torch.Tensor:
+        """M_d(w) (B, n, n): L L^T, or with ``w_goal`` (1 or B, n) the goal-isotropic
+        a I + B B^T, B = L(w) - L(w*), a = |L(w*)|_F^2 / n."""
         L = self.factor(w)
-        return L @ L.transpose(-1, -2)
+        if w_goal is None:
+            return L @ L.transpose(-1, -2)
+        Lg = self.factor(w_goal)
+        Bm = L - Lg
+        a = (Lg**2).sum((-1, -2)) / self.n
+        eye = torch.eye(self.n, dtype=w.dtype, device=w.device)
+        return a[:, None, None] * eye + Bm @ Bm.transpose(-1, -2)
 
 
 class LearnedLeafModule(nn.Module):
@@ -170,7 +179,7 @@ class LearnedLeafModule(nn.Module):
             grad, phi = e / r[:, None], r - length
         else:
             grad, phi = e, 0.5 * (e**2).sum(-1)
-        Md = self.metric(w)
+        Md = self.metric(w, w_goal if self.spec.metric_form == "goal_isotropic" else None)
         p = -(J.transpose(-1, -2) @ grad[:, :, None])[:, :, 0]
         M = J.transpose(-1, -2) @ Md @ J
         return p, M, phi

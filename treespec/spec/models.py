@@ -323,6 +323,12 @@ class LearnedLeaf(Model):
         description="hidden layer widths of the metric network")
     metric_eps: Positive = Field(1.0e-3,
         description="added to the metric's Cholesky diagonal: M >= metric_eps^2 I")
+    metric_form: Literal["cholesky", "goal_isotropic"] = Field(
+        "cholesky", description="the latent metric: cholesky, M_d(w) = L(w) L(w)^T (the "
+        "paper's); goal_isotropic, M_d(w) = a I + B B^T with B = L(w) - L(w*) and "
+        "a = |L(w*)|_F^2 / n, a multiple of the identity at the goal, so the flow near the "
+        "goal closes in on it at one rate in every direction, whatever the diffeomorphism "
+        "(docs/learning.md#metric-form)")
     potential: Literal["quadratic", "soft"] = Field(
         "quadratic", description="the latent potential of e = phi(z) - phi(z*): quadratic "
         "|e|^2 / 2 (the paper's); soft sqrt(|e|^2 + l^2) - l, whose gradient has unit "

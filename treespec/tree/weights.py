@@ -78,9 +78,10 @@ def weights_key(tree) -> str:
             nspec = spec.nodes[node]
             chain.append([node, nspec.parent, nspec.map.model_dump(mode="json")])
             node = nspec.parent
-        learned[name] = {"leaf": lspec.model_dump(mode="json",
-                                                  exclude={"seed", "potential_length"}),
-                         "chain": chain}
+        leaf = lspec.model_dump(mode="json", exclude={"seed", "potential_length"})
+        if leaf["metric_form"] == "cholesky":  # the only form before the field existed
+            del leaf["metric_form"]
+        learned[name] = {"leaf": leaf, "chain": chain}
     text = json.dumps({"robot": robot, "learned": learned}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 

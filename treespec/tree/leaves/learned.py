@@ -6,6 +6,12 @@ a learned diffeomorphism w = phi(z), a chain of ``layers`` maps, with
     Phi(z) = Phi_d(e),  e = phi(z) - phi(z*),   M_d(w) = L(w) L(w)^T,
     p = -J_phi^T grad Phi_d(e),                 M = J_phi^T M_d J_phi,
 
+or, with ``metric_form: goal_isotropic``, M_d(w) = a I + B B^T with
+B = L(w) - L(w*) and a = |L(w*)|_F^2 / n: a multiple of the identity at the goal,
+so the flow's linearisation there, J^-1 M_d^-1 J / l, is a multiple of the
+identity whatever J is (with L L^T it is similar to an anisotropic matrix and
+can be far from normal: the distance to the goal then grows before it shrinks),
+
 with the latent potential (``potential``) quadratic, Phi_d = |e|^2 / 2 and
 grad = e (the paper's), or soft, Phi_d = sqrt(|e|^2 + l^2) - l and
 grad = e / sqrt(|e|^2 + l^2) (l trained, from ``potential_length``; stored as
@@ -189,6 +195,17 @@ def metric_factor(w, W: dict[str, np.ndarray], spec, n: int):
     return L
 
 
+def latent_metric(w, w_goal, W: dict[str, np.ndarray], spec, n: int):
+    """M_d(w) of the leaf's ``metric_form``: L L^T, or a I + B B^T with B = L(w) - L(w*)
+    and a = |L(w*)|_F^2 / n (a multiple of the identity at the goal)."""
+    L = metric_factor(w, W, spec, n)
+    if spec.metric_form == "cholesky":
+        return ca.mtimes(L, L.T)
+    Lg = metric_factor(w_goal, W, spec, n)  # numbers (DM) for a constant goal
+    B = L - Lg
+    return ca.sumsqr(Lg) / n * ca.DM.eye(n) + ca.mtimes(B, B.T)
+
+
 class Learned(Leaf):
     type = "learned"
     learnable = True
@@ -215,8 +232,7 @@ class Learned(Leaf):
             else:
                 w_goal, _ = chain(self.goal.sx(P), W, self.spec, n, jacobian=False)
             grad, phi = potential(w - w_goal, W, self.spec)
-            L = metric_factor(w, W, self.spec, n)
-            Md = ca.mtimes(L, L.T)
+            Md = latent_metric(w, w_goal, W, self.spec, n)
             self._fn = ca.Function(f"learned_{self.name}", [z, P],
                                    [-ca.mtimes(J.T, grad), ca.mtimes([J.T, Md, J]), phi])
         return self._fn
