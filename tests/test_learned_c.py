@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import ctypes
+import platform
 import shutil
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -70,24 +72,93 @@ def test_c_leaves_equal_mx_leaves(text):
     assert np.abs(policy.batch(Q) - mx).max() <= 1e-11 * max(1.0, np.abs(mx).max())
 
 
-def test_sincos_kernel_against_libm(tmp_path):
+def _compilers():
+    found = [c for c in ("cc", "clang") if shutil.which(c)]
+    return found
+
+
+# the flag sets a user may build with: the vector kernels (with AVX2 dispatch at -O2 on
+# x86-64 Linux), the same without dispatch, the plain C loops, and the host's own SIMD
+FLAG_SETS = [["-O0"], ["-O2"], ["-O2", "-DTREESPEC_NO_DISPATCH"], ["-O2", "-DTREESPEC_SCALAR"],
+             ["-O3", "-march=native"]]
+
+
+def _build(tmp_path, name, source, compiler, flags):
+    (tmp_path / f"{name}.c").write_text(source)
+    lib = tmp_path / f"{name}.so"
+    subprocess.run([compiler, "-std=c99", *flags, "-Wall", "-Wextra", "-Werror", "-pedantic",
+                    "-fPIC", "-shared", "-o", str(lib), str(tmp_path / f"{name}.c"), "-lm"],
+                   check=True)
+    return lib
+
+
+@pytest.mark.parametrize("compiler", _compilers())
+@pytest.mark.parametrize("flags", FLAG_SETS, ids=" ".join)
+def test_sincos_kernel_against_libm(tmp_path, flags, compiler):
+    """Over the reduction's whole range (to 1e5, where libm takes over) and at its edges:
+    the quadrant boundaries (2k + 1) pi/4 a few ulps either side, multiples of pi/2, and
+    the 1e5 switch; n = 4k + 3 leaves a tail of 3 for the scalar loop."""
     src = (TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", "t")
-    (tmp_path / "k.c").write_text("#include <math.h>\n" + src +
-                                  "void run(const double *x, double *s, double *c, int n)"
-                                  " { t_sincos(x, s, c, n); }\n")
-    lib = tmp_path / "k.so"
-    subprocess.run(["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic", "-fPIC",
-                    "-shared", "-o", str(lib), str(tmp_path / "k.c"), "-lm"], check=True)
+    lib = _build(tmp_path, "k", "#include <math.h>\n" + src +
+                 "void run(const double *x, double *s, double *c, int n)"
+                 " { t_sincos(x, s, c, n); }\n", compiler, flags)
     run = ctypes.CDLL(str(lib)).run
     rng = np.random.default_rng(1)
+    edges = (2 * np.arange(-2000, 2000) + 1) * (np.pi / 4)
+    edges = np.concatenate([np.nextafter(edges, np.inf), edges, np.nextafter(edges, -np.inf),
+                            edges * (1 + 4e-16), edges * (1 - 4e-16)])
     x = np.concatenate([rng.uniform(-10, 10, 5000), rng.uniform(-1e4, 1e4, 5000),
-                        [0.0, -0.0, np.pi / 4, np.pi / 2, np.pi, 3e5, -7e6],
+                        rng.uniform(-1e5, 1e5, 5000), edges,
+                        [0.0, -0.0, np.pi / 4, np.pi / 2, np.pi, 3e5, -7e6, 1e5, -1e5,
+                         np.nextafter(1e5, 2e5), np.nextafter(-1e5, -2e5)],
                         np.arange(-20, 21) * np.pi / 2])
+    x = np.concatenate([x, rng.uniform(-3, 3, 3 + (-x.size) % 4)])
+    assert x.size % 4 == 3
     s, c = np.empty_like(x), np.empty_like(x)
     ptr = ctypes.c_void_p
     run(ptr(x.ctypes.data), ptr(s.ctypes.data), ptr(c.ctypes.data), ctypes.c_int(x.size))
-    assert np.abs(s - np.sin(x)).max() <= 4e-16
-    assert np.abs(c - np.cos(x)).max() <= 4e-16
+    # absolute error (one or two ulps of 1; measured 1.1e-16 below |x| = 1e4, 2.2e-16 to
+    # 1e5): |r| <= pi/4, the Taylor tail is below 1e-17, k pi/2 is in three parts
+    assert np.abs(s - np.sin(x)).max() <= 3e-16
+    assert np.abs(c - np.cos(x)).max() <= 3e-16
+    nan = np.array([np.nan, np.inf, -np.inf, 1.0, 2.0])
+    s, c = np.empty_like(nan), np.empty_like(nan)
+    run(ptr(nan.ctypes.data), ptr(s.ctypes.data), ptr(c.ctypes.data), ctypes.c_int(nan.size))
+    assert np.isnan(s[:3]).all() and np.isnan(c[:3]).all()
+
+
+@pytest.mark.parametrize("compiler", _compilers())
+def test_leaf_c_is_the_same_at_every_flag_set(tmp_path, compiler):
+    """The leaves' C built with each flag set (and compiler) equals their MX to 1e-12:
+    the Cholesky metric with a constant goal, the goal-isotropic one with a parameter
+    goal (n = 3: uneven splits) and with a constant goal (n = 6)."""
+    import casadi as ca
+
+    from treespec.backend.learned_c import leaf_prefix, leaf_source
+
+    tree = tree_from_text(ISOTROPIC)
+    for i, leaf in enumerate(tree.leaves.values()):
+        if leaf.learnable:
+            leaf.set_weights(random_weights(leaf.spec, leaf.dim, i))
+    P = tree.params.defaults
+    rng = np.random.default_rng(3)
+    names = ("l2", "l3", "l6")  # Cholesky; goal-isotropic, parameter and constant goal
+    prefixes = {name: leaf_prefix(tree, name) for name in names}
+    source = "#include <math.h>\n" + "".join(
+        leaf_source(prefixes[name], tree.leaves[name], len(P)) for name in names)
+    Z = {name: rng.normal(scale=1.5, size=(10, tree.leaves[name].dim)) for name in names}
+    for k, flags in enumerate(FLAG_SETS):
+        lib = _build(tmp_path, f"leaves{k}", source, compiler, flags)
+        if flags == ["-O2"] and platform.machine() == "x86_64" and sys.platform == "linux":
+            symbols = subprocess.run(["nm", str(lib)], capture_output=True, text=True).stdout
+            for prefix in prefixes.values():  # the AVX2 + FMA clone is there
+                assert f"{prefix}_eval.arch_haswell" in symbols
+        for name in names:
+            f, ref = ca.external(prefixes[name], str(lib)), tree.leaves[name]._function(len(P))
+            for z in Z[name]:
+                for got, want in zip(f(z, P), ref(z, P), strict=True):
+                    got, want = np.asarray(got), np.asarray(want)
+                    assert np.abs(got - want).max() <= 1e-12 * max(1.0, np.abs(want).max())
 
 
 def test_fast_math_is_refused(tmp_path):

@@ -107,9 +107,8 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
         inp = "w" if i == 0 else f"h{i - 1}"
         out_n = sizes[i + 1]
         mlp.append(f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = {prefix}_b{i}[r];\n"
-                   f"  for (c = 0; c < {sizes[i]}; ++c) {{\n"
-                   f"    const double x = {inp}[c], *col = {prefix}_W{i} + c * {out_n};\n"
-                   f"    for (r = 0; r < {out_n}; ++r) h{i}[r] += col[r] * x;\n  }}\n"
+                   f"  for (c = 0; c < {sizes[i]}; ++c)\n"
+                   f"    treespec_axpy(h{i}, {prefix}_W{i} + c * {out_n}, {inp}[c], {out_n});\n"
                    f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = h{i}[r] > 0.0 ? h{i}[r] : 0.0;\n")
     last = f"h{len(hidden) - 1}"
     if goal_const:
