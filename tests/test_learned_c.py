@@ -72,6 +72,27 @@ def test_c_leaves_equal_mx_leaves(text):
     assert np.abs(policy.batch(Q) - mx).max() <= 1e-11 * max(1.0, np.abs(mx).max())
 
 
+def test_goal_cache_gives_the_goal_of_each_call():
+    """A parameter goal's latent image is kept per thread between calls: calls that repeat,
+    change and return to a goal (and change only the state) each equal the MX leaf."""
+    tree = tree_from_text(ISOTROPIC)
+    for i, leaf in enumerate(tree.leaves.values()):
+        if leaf.learnable:
+            leaf.set_weights(random_weights(leaf.spec, leaf.dim, i))
+    functions, _ = fast_leaves(tree)
+    P0 = tree.params.defaults
+    P1 = P0 + 0.3
+    P2 = P0.copy()
+    P2[-1] += 0.2  # the last coordinate only
+    rng = np.random.default_rng(5)
+    f, ref = functions["l3"], tree.leaves["l3"]._function(len(P0))
+    for Pk in (P0, P0, P1, P1, P0, P2, P0, P1):
+        z = rng.normal(size=3)
+        for got, want in zip(f(z, Pk), ref(z, Pk), strict=True):
+            got, want = np.asarray(got), np.asarray(want)
+            assert np.abs(got - want).max() <= 1e-12 * max(1.0, np.abs(want).max())
+
+
 def _compilers():
     found = [c for c in ("cc", "clang") if shutil.which(c)]
     return found
@@ -152,7 +173,7 @@ def test_leaf_c_is_the_same_at_every_flag_set(tmp_path, compiler):
         if flags == ["-O2"] and platform.machine() == "x86_64" and sys.platform == "linux":
             symbols = subprocess.run(["nm", str(lib)], capture_output=True, text=True).stdout
             for prefix in prefixes.values():  # the AVX2 + FMA clone is there
-                assert f"{prefix}_eval.arch_haswell" in symbols
+                assert f"{prefix}_eval.arch_x86" in symbols
         for name in names:
             f, ref = ca.external(prefixes[name], str(lib)), tree.leaves[name]._function(len(P))
             for z in Z[name]:

@@ -71,8 +71,10 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     src.append(c_table(f"{prefix}_ia", ia, "int") + c_table(f"{prefix}_ib", ib, "int"))
     src.append(c_table(f"{prefix}_alpha", [W[f"chain.{m}.alpha"] for m in range(M)]))
     src.append(c_table(f"{prefix}_beta", [W[f"chain.{m}.beta"] for m in range(M)]))
-    for key, th in (("s", "theta_s"), ("t", "theta_t")):  # (D, nb) each, stored [k][i]
-        src.append(c_table(f"{prefix}_t{key}", [W[f"chain.{m}.{th}"].T for m in range(M)]))
+    # per layer the rows theta_s^T (nb, D) then theta_t^T (nb, D), stored [k][i]
+    src.append(c_table(f"{prefix}_th", [np.vstack([W[f"chain.{m}.theta_s"].T,
+                                                   W[f"chain.{m}.theta_t"].T])
+                                        for m in range(M)]))
     for i in range(len(hidden)):  # transposed, [in][out]: the loops run along outputs
         src.append(c_table(f"{prefix}_W{i}", W[f"metric.W{i}"].T) +
                    c_table(f"{prefix}_b{i}", W[f"metric.b{i}"]))
@@ -93,8 +95,7 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
                   f"      for (k = 0; k < {n}; ++k) acc += L[r * {n} + k] * L[c * {n} + k];\n"
                   f"      Md[r * {n} + c] = acc;\n    }}\n")
     else:  # a I + B B^T, B = L - L(w*), a = |L(w*)|_F^2 / n
-        lg = (f"    const double *Lg = {prefix}_Lg;\n" if goal_const else
-              f"    double Lg[{n * n}];\n    {prefix}_factor(wg, Lg);\n")
+        lg = f"    const double *Lg = {prefix}_Lg;\n" if goal_const else ""  # else: the goal's
         metric = (f"  {{\n{lg}    double a = 0.0;\n"
                   f"    for (r = 0; r < {n * n}; ++r) {{ a += Lg[r] * Lg[r]; L[r] -= Lg[r]; }}\n"
                   f"    a /= {n}.0;\n"
@@ -106,20 +107,26 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     for i in range(len(hidden)):
         inp = "w" if i == 0 else f"h{i - 1}"
         out_n = sizes[i + 1]
-        mlp.append(f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = {prefix}_b{i}[r];\n"
-                   f"  for (c = 0; c < {sizes[i]}; ++c)\n"
-                   f"    treespec_axpy(h{i}, {prefix}_W{i} + c * {out_n}, {inp}[c], {out_n});\n"
+        four = sizes[i] - sizes[i] % 4  # inputs taken four at a time, then the rest
+        mlp.append(f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = {prefix}_b{i}[r];\n" +
+                   (f"  for (c = 0; c < {four}; c += 4)\n"
+                    f"    treespec_axpy4(h{i}, {prefix}_W{i} + c * {out_n}, {out_n}, {inp} + c, "
+                    f"{out_n});\n" if four else "") +
+                   (f"  for (c = {four}; c < {sizes[i]}; ++c)\n"
+                    f"    treespec_axpy(h{i}, {prefix}_W{i} + c * {out_n}, {inp}[c], {out_n});\n"
+                    if four < sizes[i] else "") +
                    f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = h{i}[r] > 0.0 ? h{i}[r] : 0.0;\n")
     last = f"h{len(hidden) - 1}"
     if goal_const:
         goal = f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - {prefix}_wgoal[r];\n"
-    elif hasattr(leaf.goal, "c_code"):  # a goal in a pose parameter: computed, then mapped
-        goal = (f"  {{ double zg[{n}];\n" + leaf.goal.c_code("zg", "arg[1]") +
-                f"  {prefix}_chain(zg, wg, 0); }}\n"
-                f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - wg[r];\n")
-    else:
-        goal = (f"  {prefix}_chain(arg[1] + {leaf.goal.param.offset}, wg, 0);\n"
-                f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - wg[r];\n")
+    else:  # a parameter goal: its latent image (and L there) through the goal cache
+        lg = "Lg" if isotropic else "0"
+        if hasattr(leaf.goal, "c_code"):  # a goal in a pose parameter: computed, then mapped
+            goal = (f"  {{ double zg[{n}];\n" + leaf.goal.c_code("zg", "arg[1]") +
+                    f"  {prefix}_goal(zg, wg, {lg}); }}\n")
+        else:
+            goal = f"  {prefix}_goal(arg[1] + {leaf.goal.param.offset}, wg, {lg});\n"
+        goal += f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - wg[r];\n"
     if spec.potential == "soft":
         length = soft_length(W)
         potential = (f"    const double rad = sqrt(acc + {length**2!r});\n"
@@ -136,6 +143,9 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
         "POTENTIAL": potential, "METRIC": metric,
         "METRIC_FORM": "a I + B B^T, B = L - L(w*), a = |L(w*)|^2 / n" if isotropic
         else "L L^T",
+        "LG_DECL": f"double Lg[{n * n}];" if isotropic and not goal_const else "",
+        "GOAL_FN": "" if goal_const else fill_template("learned_goal.c.in", {
+            "P": prefix, "N": str(n), "ISO": "1" if isotropic else "0"}),
         "NOFF": str(n * (n - 1) // 2), "NPAR": str(n_par),
         "SP_Z": sparsity_text(n, 1), "SP_P": sparsity_text(n_par, 1),
         "SP_PO": sparsity_text(n, 1), "SP_M": sparsity_text(n, n),
