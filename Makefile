@@ -26,7 +26,7 @@ test-slow: $(STAMP)
 	PYTHONDONTWRITEBYTECODE=1 $(BIN)/python -m pytest -q -m slow
 
 lint: $(STAMP)
-	$(BIN)/ruff check treespec tests benchmarks tasks
+	$(BIN)/ruff check treespec tests benchmarks tasks tools
 	$(BIN)/mypy treespec
 
 schema: $(STAMP)
@@ -36,6 +36,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_policy.py
 	$(BIN)/python benchmarks/bench_export.py
 	$(BIN)/python benchmarks/bench_train.py
+	$(BIN)/python benchmarks/bench_learned_c.py
+	$(BIN)/python benchmarks/bench_params.py
 	$(BIN)/python benchmarks/bench_compile.py
 
 # the long ones: the three Panda tasks (about 15 min) and LASA (about 20 min)

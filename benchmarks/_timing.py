@@ -18,17 +18,28 @@ def alternate(variants: dict, rounds: int, block: int) -> dict[str, dict[str, fl
     """{name: {"s": seconds per call (median of rounds), "ratio", "p10", "p90": the
     per-round ratio to the first variant}} for ``variants`` (name -> a callable making
     one call), alternating in blocks of ``block`` calls for ``rounds`` rounds."""
-    times: dict[str, list[float]] = {k: [] for k in variants}
     for fn in variants.values():  # warm up
         for _ in range(block):
             fn()
-    for r in range(rounds):
-        for name in (list(variants) if r % 2 == 0 else list(reversed(variants))):
-            fn = variants[name]
+
+    def timed(fn):
+        def run() -> float:
             t0 = time.perf_counter()
             for _ in range(block):
                 fn()
-            times[name].append((time.perf_counter() - t0) / block)
+            return (time.perf_counter() - t0) / block
+        return run
+
+    return alternate_timed({k: timed(fn) for k, fn in variants.items()}, rounds)
+
+
+def alternate_timed(variants: dict, rounds: int) -> dict[str, dict[str, float]]:
+    """As :func:`alternate`, for variants that time themselves: each callable runs one
+    block (e.g. a program's own timing loop) and returns its seconds per call."""
+    times: dict[str, list[float]] = {k: [] for k in variants}
+    for r in range(rounds):
+        for name in (list(variants) if r % 2 == 0 else list(reversed(variants))):
+            times[name].append(variants[name]())
     base = times[next(iter(variants))]
     out = {}
     for name, ts in times.items():

@@ -185,8 +185,10 @@ def build_native(fname: str, source: str, sizes: dict[str, int], vector_loops: b
     ``<fname>_many`` entry points, built (or reused from the cache) and bound.
 
     ``vector_loops``: the source holds hand-written loops (learned and collision
-    leaves), which vectorise only at ``-O3`` with the machine's vector width (4x
-    here); the library is then built for, and cached on, the machine that calls it.
+    leaves); they are SIMD at any level (learned leaves dispatch to AVX2 on x86-64),
+    but the collision loops vectorise only at ``-O3``, and both run a little faster
+    with the machine's own vector width, so the library is then built for, and
+    cached on, the machine that calls it.
     Raises :class:`NativeBuildError`.
     """
     npar = defaults.size
