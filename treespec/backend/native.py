@@ -185,10 +185,10 @@ def build_native(fname: str, source: str, sizes: dict[str, int], vector_loops: b
     ``<fname>_many`` entry points, built (or reused from the cache) and bound.
 
     ``vector_loops``: the source holds hand-written loops (learned and collision
-    leaves); they are SIMD at any level (learned leaves dispatch to AVX2 on x86-64),
-    but the collision loops vectorise only at ``-O3``, and both run a little faster
-    with the machine's own vector width, so the library is then built for, and
-    cached on, the machine that calls it.
+    leaves); the learned leaves' are SIMD at any level (with AVX2 clones on x86-64),
+    the collision leaves' are left to the auto-vectoriser, and both run fastest built
+    for the machine's own vector width, so the library is then built for, and cached
+    on, the machine that calls it.
     Raises :class:`NativeBuildError`.
     """
     npar = defaults.size
