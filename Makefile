@@ -33,12 +33,13 @@ schema: $(STAMP)
 	$(BIN)/treespec schema > schemas/treespec.schema.json
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_policy.py
+	$(BIN)/python benchmarks/bench_compile.py
+	$(BIN)/python benchmarks/bench_call.py
 	$(BIN)/python benchmarks/bench_export.py
 	$(BIN)/python benchmarks/bench_train.py
 	$(BIN)/python benchmarks/bench_learned_c.py
 	$(BIN)/python benchmarks/bench_params.py
-	$(BIN)/python benchmarks/bench_compile.py
+	$(BIN)/python benchmarks/bench_torch_compile.py
 
 # the long ones: the three Panda tasks (about 15 min) and LASA (about 20 min)
 bench-results: $(STAMP)

@@ -1,14 +1,17 @@
-"""Benchmark: training epochs with and without ``train.compile`` (torch.compile).
+"""Benchmark: from YAML to something that runs, and what each stage costs.
 
-Two workloads at the paper's leaf size (10 coupling layers x 200 features):
-the LASA Leaf_1 shape (one 2-D leaf, 1680 states, batches of 128, as
-tasks/lasa.yaml trains it) and the Panda tree of bench_train.py (three 3-D
-leaves on the hand and finger tips, 1414 states, batches of 256). For each:
-the time of one epoch (forward, backward, Adam) eager and compiled, measured
-alternately and the best of ``--repeats`` kept, their ratio; and the compile
-itself, once against an empty inductor cache (a fresh TORCHINDUCTOR_CACHE_DIR)
-and once more after ``torch.compiler.reset()``, when the on-disk cache holds the
-kernels, as it does for every later run on the machine.
+In one run on this machine:
+  * the Panda example (examples/panda_reach.yaml): YAML -> Tree (parse, validate,
+    URDF), Tree -> CasADi Functions (every one of them, looked up from the lazy
+    table), YAML -> callable policy with the C fast path built cold (an empty
+    cache: gcc included) and from the cache; medians of ``--repeats`` fresh runs,
+    each in its own empty cache;
+  * a large hand-designed tree: the same Panda with five control points (hand,
+    finger tips, links 4 and 6) each kept off 64 sphere obstacles (325 leaves):
+    YAML -> Tree, Tree -> the deployed C text (``policy.export_c(build=False)``:
+    graph building and code generation, no compiler), in CPU seconds of this
+    process (``time.process_time``), median of ``--repeats``.
+Writes the ``bench_compile`` block of docs/performance.md.
 
     python benchmarks/bench_compile.py [--repeats 5]
 """
@@ -18,105 +21,118 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import statistics
 import tempfile
 import time
 from pathlib import Path
 
-# an empty cache for the cold compile; set before torch reads it
-os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="treespec-inductor-")
-
-import torch  # noqa: E402
+import numpy as np
+from _report import write_block
 
 ROOT = Path(__file__).resolve().parents[1]
+SPEC = ROOT / "examples" / "panda_reach.yaml"
+POINTS = {"elbow": "panda_link4", "wrist": "panda_link6"}  # beside hand and finger tips
 
 
-def workloads(tmp: Path):
-    import bench_lasa
-    import bench_train
-
+def panda_times(repeats: int) -> dict[str, float]:
     import treespec
-    from treespec.apps.lasa import load_shape
-    from treespec.learn.data import build_training_data
-    from treespec.learn.demos import load_spec_demos
+    from treespec.backend.blocks import compile_functions
+    from treespec.policy import compilable
+    from treespec.spec import load_spec
+    from treespec.tree import build_tree
+
+    out: dict[str, list[float]] = {"load": [], "graph": [], "cold": [], "warm": []}
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as cache:
+            os.environ["TREESPEC_CACHE"] = cache
+            t0 = time.perf_counter()
+            tree = compilable(build_tree(load_spec(SPEC)))
+            t1 = time.perf_counter()
+            table = compile_functions(tree)  # lazy: each Function is built when looked up
+            for role in table:
+                table[role]
+            t2 = time.perf_counter()
+            treespec.load(SPEC).compile()
+            t3 = time.perf_counter()
+            treespec.load(SPEC).compile()
+            t4 = time.perf_counter()
+        out["load"].append(t1 - t0)
+        out["graph"].append(t2 - t1)
+        out["cold"].append(t3 - t2)
+        out["warm"].append(t4 - t3)
+    os.environ.pop("TREESPEC_CACHE")
+    return {k: statistics.median(v) for k, v in out.items()}
+
+
+def obstacles_spec(k: int) -> str:
+    """examples/panda_reach.yaml without its obstacle, five control points, k spheres."""
+    lines = [ln for ln in SPEC.read_text().splitlines()
+             if not any(s in ln for s in ("_clear", "avoid_"))]
+    text = "\n".join(lines) + "\n"
+    nodes = [f"  {name}: {{parent: root, map: {{type: frame_point, frame: {frame}, "
+             "offset: [0, 0, 0]}}" for name, frame in POINTS.items()]
+    leaves = []
+    for i in range(k):
+        a = 2 * np.pi * i / k
+        c = [round(float(0.6 * np.cos(a)), 4), round(float(0.6 * np.sin(a)), 4), 0.9]
+        for cp in ("hand", "left_tip", "right_tip", *POINTS):
+            nodes.append(f"  {cp}_o{i}: {{parent: {cp}, map: {{type: sphere_distance, "
+                         f"center: {c}, radius: 0.05}}}}")
+            leaves.append(f"  avoid_{cp}_o{i}: {{node: {cp}_o{i}, type: obstacle}}")
+    text = text.replace("leaves:\n", "\n".join(nodes) + "\nleaves:\n" + "\n".join(leaves) + "\n")
+    return text.replace("name: panda_reach", f"name: panda_5x{k}")
+
+
+def obstacle_times(k: int, repeats: int) -> tuple[int, dict[str, float]]:
     from treespec.policy import compilable
     from treespec.spec import load_spec_text
     from treespec.tree import build_tree
 
-    lasa = treespec.load(ROOT / "tasks" / "lasa.yaml")
-    yield "LASA Leaf_1 (2-D, 1 leaf)", lasa, \
-        build_training_data(lasa, bench_lasa._demos(load_shape("Leaf_1"))), 128
-    panda = compilable(build_tree(load_spec_text(bench_train.SPEC, "panda_learn3.yaml")))
-    path = bench_train.demos(tmp / "demos.npz")
-    yield "Panda (7 joints, 3 leaves)", panda, \
-        build_training_data(panda, load_spec_demos(panda, path)), 256
-
-
-def step_function(tree, data, batch: int, compiled: bool):
-    """One epoch's worker: Adam on consecutive batches of one size (as train() with
-    compile tops up the last batch), and the time of each call."""
-    from treespec.learn.modules import LearnedLeafModule
-    from treespec.learn.objectives import end_to_end_loss
-
-    modules = {k: LearnedLeafModule(leaf.spec, leaf.dim, leaf.weights)
-               for k, leaf in tree.leaves.items() if leaf.learnable}
-    params = [p for m in modules.values() for p in m.parameters() if p.requires_grad]
-    opt = torch.optim.Adam(params, lr=1e-4)
-    lam = {k: 1.0 for k in modules}
-
-    def loss_of(sub):
-        return end_to_end_loss(modules, sub, tree.regularization, lam)
-
-    loss_fn = torch.compile(loss_of, dynamic=False) if compiled else loss_of
-    n = len(data) - len(data) % batch
-    batches = [data.subset(torch.arange(s, s + batch)) for s in range(0, n, batch)]
-
-    def epoch(limit=None) -> float:
-        t0 = time.perf_counter()
-        for sub in batches[:limit]:
-            loss = loss_fn(sub)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        return time.perf_counter() - t0
-
-    return epoch, n
+    text = obstacles_spec(k)
+    out: dict[str, list[float]] = {"tree": [], "export": []}
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.process_time()
+            tree = compilable(build_tree(load_spec_text(text, "obstacles.yaml", SPEC.parent)))
+            t1 = time.process_time()
+            tree.compile(native=False).export_c(Path(tmp) / "out", build=False)
+            t2 = time.process_time()
+        out["tree"].append(t1 - t0)
+        out["export"].append(t2 - t1)
+    return len(tree.leaves), {key: statistics.median(v) for key, v in out.items()}
 
 
 def main() -> None:
-    torch.set_num_threads(2)
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for name, tree, data, batch in workloads(Path(tmp)):
-            torch.compiler.reset()
-            eager, n = step_function(tree, data, batch, False)
-            compiled, _ = step_function(tree, data, batch, True)
-            cold = compiled(1)  # the first step compiles, against the empty cache
-            torch.compiler.reset()
-            compiled, _ = step_function(tree, data, batch, True)
-            warm = compiled(1)  # compiles again, from the on-disk cache
-            times = {"eager": [], "compiled": []}
-            eager()
-            compiled()
-            for _ in range(args.repeats):
-                times["eager"].append(eager())
-                times["compiled"].append(compiled())
-            e, c = min(times["eager"]), min(times["compiled"])
-            rows.append((name, n, batch, e, c, cold, warm))
-            print(f"{name}: {n} states, batch {batch}: epoch eager {e:.3f} s, compiled "
-                  f"{c:.3f} s ({e / c:.2f}x); first step compiling {cold:.1f} s cold, "
-                  f"{warm:.1f} s from the cache", flush=True)
-    print(f"\n{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "
-          f"{time.strftime('%Y-%m-%d')}")
-    print("| workload | states / batch | epoch eager | epoch compiled | eager / compiled | "
-          "compile, cold cache | compile, warm cache |")
-    print("|---|---|---|---|---|---|---|")
-    for name, n, batch, e, c, cold, warm in rows:
-        print(f"| {name} | {n} / {batch} | {e:.3f} s | {c:.3f} s | {e / c:.2f}x | {cold:.1f} s "
-              f"| {warm:.1f} s |")
-    print(f"(epochs: best of {args.repeats}, alternating)")
+    load = os.getloadavg()[0]
+    panda = panda_times(args.repeats)
+    n_leaves, obs = obstacle_times(64, args.repeats)
+    rows = [("Panda example: YAML -> Tree (parse, validate, URDF)", f"{panda['load'] * 1e3:.1f} ms",
+             ""),
+            ("Panda example: Tree -> CasADi Functions (all of them)",
+             f"{panda['graph'] * 1e3:.1f} ms", ""),
+            ("Panda example: YAML -> callable policy, C fast path built cold (gcc -O2)",
+             f"{panda['cold'] * 1e3:.1f} ms", "<= 500 ms"),
+            ("Panda example: YAML -> callable policy, C fast path from the cache",
+             f"{panda['warm'] * 1e3:.1f} ms", ""),
+            (f"5 points x 64 obstacles ({n_leaves} leaves): YAML -> Tree", f"{obs['tree']:.2f} "
+             "CPU-s", ""),
+            ("5 points x 64 obstacles: Tree -> deployed C text (graph and code generation)",
+             f"{obs['export']:.2f} CPU-s", ""),
+            ("5 points x 64 obstacles: YAML -> C text", f"{obs['tree'] + obs['export']:.2f} CPU-s",
+             "<= 3 CPU-s")]
+    lines = ["| what | measured (median) | goal |", "|---|---|---|"]
+    for what, value, goal in rows:
+        lines.append(f"| {what} | {value} | {goal} |")
+        print(f"{what:78s} {value:>12s}  {goal}")
+    block = (f"`python benchmarks/bench_compile.py --repeats {args.repeats}` on "
+             f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+             f"{time.strftime('%Y-%m-%d %H:%M')}, load average {load:.1f} (before) / "
+             f"{os.getloadavg()[0]:.1f} (after); each Panda run in its own empty cache.\n\n"
+             + "\n".join(lines))
+    write_block(ROOT / "docs" / "performance.md", "bench_compile", block, "Performance")
 
 
 if __name__ == "__main__":

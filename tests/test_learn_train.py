@@ -152,7 +152,7 @@ def test_compiled_training_equals_eager(tmp_path):
 def test_compiled_training_of_a_3d_leaf_equals_eager(tmp_path):
     # uneven coupling splits (1 + 2, then 2 + 1): with the earlier slice-writing Jacobian
     # assembly, torch 2.13's compiled backward aborted the process (double free) on the
-    # Panda tree's 3-D leaves in benchmarks/bench_compile.py
+    # Panda tree's 3-D leaves in benchmarks/bench_torch_compile.py
     tree = tree_from_text("""
 treespec: 1
 name: point3

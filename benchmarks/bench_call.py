@@ -1,8 +1,7 @@
-"""Benchmark: the Panda example from YAML to a callable policy, and its call costs.
+"""Benchmark: what a call of the Panda example's policy costs (benchmarks/bench_compile.py
+has what it costs to get there).
 
 Side by side in one run, on this machine:
-  * YAML -> compiled time (spec + tree + CasADi graph; the C fast path built
-    cold, i.e. with an empty cache, and warm, from the cache);
   * a single call from Python: the policy (ctypes into compiled C) with the
     defaults, with a parameter by name and with prepared parameters, the raw
     ctypes call with preset buffers (the floor), the CasADi Function call, the
@@ -14,9 +13,9 @@ Side by side in one run, on this machine:
     percentiles of the per-round ratios to ``policy(q)`` are reported;
   * batched throughput (states per second), on one thread and on every CPU
     (``policy.threads``), alternating in 12 rounds.
-Writes the ``bench_policy`` block of docs/performance.md.
+Writes the ``bench_call`` block of docs/performance.md.
 
-    python benchmarks/bench_policy.py [--rounds 60] [--block 50]
+    python benchmarks/bench_call.py [--rounds 60] [--block 50]
 """
 
 from __future__ import annotations
@@ -25,7 +24,6 @@ import argparse
 import os
 import platform
 import statistics
-import tempfile
 import time
 from pathlib import Path
 
@@ -49,36 +47,6 @@ def timeit(fn, number: int, repeat: int = 7) -> float:
     return statistics.median(rounds)
 
 
-def compile_times() -> dict[str, float]:
-    import treespec
-    from treespec.backend.blocks import compile_functions
-    from treespec.policy import compilable
-    from treespec.spec import load_spec
-    from treespec.tree import build_tree
-
-    out: dict[str, list[float]] = {"load": [], "graph": [], "cold": [], "warm": []}
-    for _ in range(5):
-        with tempfile.TemporaryDirectory() as cache:
-            os.environ["TREESPEC_CACHE"] = cache
-            t0 = time.perf_counter()
-            tree = compilable(build_tree(load_spec(SPEC)))
-            t1 = time.perf_counter()
-            table = compile_functions(tree)  # lazy: each Function is built when looked up
-            for role in table:
-                table[role]
-            t2 = time.perf_counter()
-            treespec.load(SPEC).compile()
-            t3 = time.perf_counter()
-            treespec.load(SPEC).compile()
-            t4 = time.perf_counter()
-        out["load"].append(t1 - t0)
-        out["graph"].append(t2 - t1)
-        out["cold"].append(t3 - t2)
-        out["warm"].append(t4 - t3)
-    os.environ.pop("TREESPEC_CACHE")
-    return {k: statistics.median(v) for k, v in out.items()}
-
-
 def main() -> None:
     import treespec
     from treespec.backend.native import usable_cpus
@@ -91,14 +59,6 @@ def main() -> None:
     machine = (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
                f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d %H:%M')}")
     print("machine:", machine)
-    ct = compile_times()
-    compile_rows = [("YAML -> Tree (parse, validate, URDF)", ct["load"]),
-                    ("Tree -> CasADi Functions (all of them)", ct["graph"]),
-                    ("YAML -> callable policy, C fast path built cold (gcc -O2)", ct["cold"]),
-                    ("YAML -> callable policy, C fast path from the cache", ct["warm"])]
-    for what, t in compile_rows:
-        print(f"{what:60s} {t * 1e3:8.1f} ms")
-
     tree = treespec.load(SPEC)
     policy = tree.compile()
     vm = tree.compile(native=False)
@@ -155,7 +115,6 @@ def main() -> None:
 
     lines = ["| what | measured | ratio to `policy(q)` (median of rounds, 10th-90th "
              "percentile) |", "|---|---|---|"]
-    lines += [f"| {what} | {t * 1e3:.1f} ms | |" for what, t in compile_rows]
     for name, r in single.items():
         lines.append(f"| {name} | {r['s'] * 1e6:.2f} us | {r['ratio']:.2f} "
                      f"({r['p10']:.2f}-{r['p90']:.2f}) |")
@@ -172,13 +131,13 @@ def main() -> None:
           f"{1 / b['ratio']:.2f}x one thread")
     print(f"policy.batch: {1 / t_batch / 1e6:.2f} M states/s; CasADi map: "
           f"{1 / t_map / 1e6:.2f} M states/s; {f.n_instructions()} SX instructions")
-    block = (f"`python benchmarks/bench_policy.py --rounds {args.rounds} --block {args.block}` on "
+    block = (f"`python benchmarks/bench_call.py --rounds {args.rounds} --block {args.block}` on "
              f"{machine}, load average {load:.1f} (before) / {os.getloadavg()[0]:.1f} (after); "
              f"CasADi {ca_version()}, Pinocchio {pin.__version__}; {f.n_instructions()} SX "
-             "instructions. Compile figures: medians of 5; single calls: "
+             "instructions. Single calls: "
              f"{args.block} calls of each per round, alternating; batches: best of 5.\n\n"
              + "\n".join(lines))
-    write_block(ROOT / "docs" / "performance.md", "bench_policy", block, "Performance")
+    write_block(ROOT / "docs" / "performance.md", "bench_call", block, "Performance")
 
 
 def ca_version() -> str:
