@@ -6,7 +6,6 @@ import ctypes
 import platform
 import shutil
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -170,10 +169,10 @@ def test_leaf_c_is_the_same_at_every_flag_set(tmp_path, compiler):
     Z = {name: rng.normal(scale=1.5, size=(10, tree.leaves[name].dim)) for name in names}
     for k, flags in enumerate(FLAG_SETS):
         lib = _build(tmp_path, f"leaves{k}", source, compiler, flags)
-        if flags == ["-O2"] and platform.machine() == "x86_64" and sys.platform == "linux":
+        if flags == ["-O2"] and platform.machine() == "x86_64":
             symbols = subprocess.run(["nm", str(lib)], capture_output=True, text=True).stdout
-            for prefix in prefixes.values():  # the AVX2 + FMA clone is there
-                assert f"{prefix}_eval.arch_x86" in symbols
+            for prefix in prefixes.values():  # the AVX2 + FMA copy is there
+                assert f"{prefix}_eval_v3" in symbols
         for name in names:
             f, ref = ca.external(prefixes[name], str(lib)), tree.leaves[name]._function(len(P))
             for z in Z[name]:
