@@ -7,7 +7,7 @@ In one run on this machine:
     cache: gcc included) and from the cache; medians of ``--repeats`` fresh runs,
     each in its own empty cache;
   * a large hand-designed tree: the same Panda with five control points (hand,
-    finger tips, links 4 and 6) each kept off 64 sphere obstacles (325 leaves):
+    finger tips, links 4 and 6) each kept off 64 sphere obstacles (323 leaves):
     YAML -> Tree, Tree -> the deployed C text (``policy.export_c(build=False)``:
     graph building and code generation, no compiler), in CPU seconds of this
     process (``time.process_time``), median of ``--repeats``.
