@@ -71,3 +71,17 @@ def test_parameters_change_maps(policy, rng):
     x, _ = policy.task("point", q)
     d, _ = policy.task("sphere", q, c=[0.0, 0.0, 0.0])
     assert d[0] == pytest.approx(np.linalg.norm(x) - 0.05, abs=1e-14)
+
+
+def test_expression_binds_only_the_parameters_it_names():
+    """An expression node's environment slices a parameter from the vector only when one
+    of its expressions names it (its cost does not grow with the spec's other parameters)."""
+    import casadi as ca
+
+    tree = tree_from_text(ALL_MAPS)
+    edge = tree.nodes["expr"].map
+    env = edge._env(ca.SX.sym("x", 2), ca.SX.sym("P", tree.params.size))
+    assert set(env) == {"x"}
+    for t in edge.trees:
+        edge.translator.build(t, env)
+    assert set(env) == {"x", "k", "c"}  # not n

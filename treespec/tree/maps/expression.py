@@ -174,6 +174,20 @@ def _depth(node: ast.AST) -> int:
     return deepest
 
 
+class _Env(dict):
+    """x, and each parameter sliced from P only when an expression names it (a tree with
+    many parameters and many expression nodes would otherwise slice them all per node)."""
+
+    def __init__(self, x, P, params):
+        super().__init__(x=x)
+        self._P, self._params = P, params
+
+    def __missing__(self, name: str):
+        p = self._params.items[name]
+        value = self[name] = self._P[p.offset:p.offset + p.size]
+        return value
+
+
 class Expression(EdgeMap):
     type = "expression"
 
@@ -197,7 +211,7 @@ class Expression(EdgeMap):
         return len(self.trees)
 
     def _env(self, x, P) -> dict:
-        return {"x": x, **{n: P[p.offset:p.offset + p.size] for n, p in self.params.items.items()}}
+        return _Env(x, P, self.params)
 
     def expression(self, x, P):
         env = self._env(x, P)
