@@ -103,6 +103,10 @@ CASES = {  # name: (spec text, where the error must point, dotted path, message)
     "unknown_potential": ("treespec: 1\nname: x\nrobot: {dof: 2}\nleaves:\n"
                           "  f: {node: root, type: learned, goal: [0, 0], potential: sofy}\n",
                           "sofy", "leaves.f.potential", "'quadratic' or 'soft'"),
+    "unknown_metric_form": ("treespec: 1\nname: x\nrobot: {dof: 2}\nleaves:\n"
+                            "  f: {node: root, type: learned, goal: [0, 0], "
+                            "metric_form: isotropic}\n",
+                            "isotropic", "leaves.f.metric_form", "'cholesky' or 'goal_isotropic'"),
     "unknown_robot": ("treespec: 1\nname: x\nrobot: {urdf: pandaa}\nleaves:\n"
                       "  r: {node: root, type: regularizer}\n", "pandaa", "robot.urdf",
                       "did you mean 'panda'?"),
