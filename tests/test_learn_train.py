@@ -21,7 +21,7 @@ from treespec.learn.joint_space import load_joint_space
 from treespec.learn.modules import LearnedLeafModule
 from treespec.learn.objectives import policy_velocity
 from treespec.learn.train import TrainConfig
-from treespec.tree.weights import apply_weights, load_weights
+from treespec.tree.weights import apply_weights, load_weights, weights_key
 
 SPIRAL = """
 treespec: 1
@@ -315,6 +315,15 @@ def test_weights_that_do_not_match(spiral, tmp_path):
                                            r"\['flow2'\]"):
         apply_weights(renamed.copy(), load_weights(result.weights), result.weights,
                       check_spec=False)
+    # the metric's form is part of what the weights were trained for; the Cholesky form
+    # by name is the form every spec without the field had, so it matches
+    iso = tree_from_text(SPIRAL.replace("features: 40", "features: 40, "
+                                        "metric_form: goal_isotropic"))
+    with pytest.raises(WeightsError, match="trained for other learned leaves"):
+        iso.compile(weights=result.weights)
+    named = tree_from_text(SPIRAL.replace("features: 40", "features: 40, metric_form: cholesky"))
+    assert weights_key(named) == weights_key(tree) != weights_key(iso)
+    named.compile(weights=result.weights, native=False)
     bogus = tmp_path / "w.safetensors"
     bogus.write_bytes(b"not a file")
     with pytest.raises(WeightsError, match="not a safetensors file"):
