@@ -8,6 +8,8 @@ its 10th and 90th percentiles.
 
 from __future__ import annotations
 
+import argparse
+import os
 import statistics
 import time
 
@@ -48,3 +50,12 @@ def alternate_timed(variants: dict, rounds: int) -> dict[str, dict[str, float]]:
         out[name] = {"s": statistics.median(ts), "ratio": statistics.median(ratios),
                      "p10": float(p10), "p90": float(p90)}
     return out
+
+
+def arguments(rounds: int, block: int) -> tuple[argparse.Namespace, float]:
+    """The alternating benchmarks' ``--rounds`` and ``--block`` (defaults given), parsed,
+    and the load average before the run."""
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--rounds", type=int, default=rounds)
+    parser.add_argument("--block", type=int, default=block)
+    return parser.parse_args(), os.getloadavg()[0]

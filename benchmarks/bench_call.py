@@ -20,7 +20,6 @@ Writes the ``bench_call`` block of docs/performance.md.
 
 from __future__ import annotations
 
-import argparse
 import os
 import platform
 import statistics
@@ -30,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 from _report import write_block
-from _timing import alternate
+from _timing import alternate, arguments
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "panda_reach.yaml"
@@ -51,11 +50,7 @@ def main() -> None:
     import treespec
     from treespec.backend.native import usable_cpus
 
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--rounds", type=int, default=60)
-    parser.add_argument("--block", type=int, default=50)
-    args = parser.parse_args()
-    load = os.getloadavg()[0]
+    args, load = arguments(60, 50)
     machine = (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
                f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d %H:%M')}")
     print("machine:", machine)

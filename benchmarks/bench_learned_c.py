@@ -14,7 +14,6 @@ Usage: python benchmarks/bench_learned_c.py [--rounds 15] [--block 300]
 
 from __future__ import annotations
 
-import argparse
 import os
 import platform
 import shutil
@@ -25,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from _report import write_block
-from _timing import alternate_timed
+from _timing import alternate_timed, arguments
 
 ROOT = Path(__file__).resolve().parents[1]
 Q = [0.1, -0.3, 0.2, -2.0, 0.1, 1.9, 0.7]
@@ -103,11 +102,7 @@ def qdot(exe: Path) -> np.ndarray:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--rounds", type=int, default=15)
-    parser.add_argument("--block", type=int, default=300)
-    args = parser.parse_args()
-    load = os.getloadavg()[0]
+    args, load = arguments(15, 300)
     pol = policy()
     reference = np.asarray(pol.functions["c_policy"](np.array(Q), pol.params.defaults)).ravel()
     builds = [b for b in BUILDS if shutil.which(b[1])]

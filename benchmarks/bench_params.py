@@ -17,7 +17,6 @@ The results go to docs/performance.md (its ``bench_params`` block).
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import os
 import platform
@@ -27,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 from _report import write_block
-from _timing import alternate
+from _timing import alternate, arguments
 
 ROOT = Path(__file__).resolve().parents[1]
 SPHERES = 4
@@ -99,11 +98,7 @@ def measure(rounds: int, block: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--rounds", type=int, default=40)
-    parser.add_argument("--block", type=int, default=50)
-    args = parser.parse_args()
-    load = os.getloadavg()[0]
+    args, load = arguments(40, 50)
     res = measure(args.rounds, args.block)
     n = res.pop("_parameters")
     lines = ["| call | us per call (median) | ratio to `policy(q)` (median of rounds) | "
