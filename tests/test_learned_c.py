@@ -92,6 +92,36 @@ def test_goal_cache_gives_the_goal_of_each_call():
             assert np.abs(got - want).max() <= 1e-12 * max(1.0, np.abs(want).max())
 
 
+def test_goal_cache_in_a_batch_on_several_threads():
+    """A batch split over 3 threads with the parameter goal changing along it equals the
+    one-thread batch to the bit, and the CasADi MX policy state by state."""
+    tree = tree_from_text(ISOTROPIC)
+    for i, leaf in enumerate(tree.leaves.values()):
+        if leaf.learnable:
+            leaf.set_weights(random_weights(leaf.spec, leaf.dim, i))
+    policy = tree.compile(native=True)
+    assert policy.backend == "c"
+    rng = np.random.default_rng(7)
+    n = 3 * 2048 + 5
+    Q = rng.normal(size=(n, 6))
+    # two goals in random order: each thread's cache hits about half the time (with the
+    # cache shared by the threads instead, this failed in 1 of 3 runs: a race, so the
+    # test can only catch it sometimes)
+    G = rng.normal(scale=0.3, size=(2, 3))[rng.integers(0, 2, size=n)]
+    policy.threads = 1
+    try:
+        one = policy.batch(Q, g3=G)
+        policy.threads = 3
+        split = policy.batch(Q, g3=G)
+    finally:
+        policy.threads = None
+    assert np.array_equal(one, split)
+    mx = policy.functions["c_policy"]
+    for i in rng.choice(n, size=40, replace=False):
+        want = np.asarray(mx(Q[i], G[i])).ravel()
+        assert np.abs(split[i] - want).max() <= 1e-11 * max(1.0, np.abs(want).max())
+
+
 def _compilers():
     found = [c for c in ("cc", "clang") if shutil.which(c)]
     return found
