@@ -9,18 +9,16 @@ In one run on this machine:
      ships (the model is rebuilt in code from a dump of the Python model, as
      the wheel lacks the URDF parser's headers); the three in one program, alternating
      in blocks of 50 calls, reported as medians of the per-round ratios;
-  4. export + gcc time for the hand-designed tree, and compile and call cost
-     for 1 to 64 sphere obstacles.
-Usage: python benchmarks/bench_export.py [--quick]
+  4. export + gcc time for the hand-designed tree (bench_scaling.py has how they
+     grow with sphere obstacles).
+Usage: python benchmarks/bench_export.py
 """
 
 from __future__ import annotations
 
 import os
 import platform
-import statistics
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -32,9 +30,6 @@ from _report import write_block
 import treespec
 from treespec.backend.codegen import STRICT_FLAGS, _mark_parameters_used
 from treespec.backend.graph import forward, task_jacobians
-from treespec.policy import compilable
-from treespec.spec import load_spec_text
-from treespec.tree import build_tree
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "panda_reach.yaml"
@@ -217,8 +212,8 @@ def obstacle_spec(k: int) -> str:
     return text.replace("name: panda_reach", f"name: panda_obs{k}")
 
 
-def export_and_build(tree, tmp: Path) -> tuple[float, float, float, Path]:
-    """(export s, gcc s, ns per call) for a tree, built with the strict flags."""
+def export_and_build(tree, tmp: Path) -> tuple[float, float, Path]:
+    """(export s, gcc s, the export's folder) for a tree, built with the strict flags."""
     t0 = time.perf_counter()
     policy = tree.compile(native=False)
     out = tmp / tree.name
@@ -228,21 +223,17 @@ def export_and_build(tree, tmp: Path) -> tuple[float, float, float, Path]:
     run(["cc", *STRICT_FLAGS, "-o", str(exe), str(out / "example_main.c"),
          str(out / f"{tree.name}.c"), "-lm"])
     t2 = time.perf_counter()
-    args = ["0.1", "-0.3", "0.2", "-2.0", "0.1", "1.9", "0.7"]
-    ns = statistics.median(float(run([str(exe), "--bench", "1000", *args]).stdout.split()[0])
-                           for _ in range(15))
-    return t1 - t0, t2 - t1, ns, out
+    return t1 - t0, t2 - t1, out
 
 
 def main() -> None:
-    quick = "--quick" in sys.argv
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
           f"{platform.python_version()}, CasADi {ca.__version__}, {time.strftime('%Y-%m-%d')}")
     tree = treespec.load(SPEC)
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
-        t_export, t_gcc, _, out = export_and_build(tree, tmp)
+        t_export, t_gcc, out = export_and_build(tree, tmp)
         kin_c, kin_f = kinematics_source(tree, out)
         exe = pinocchio_build(tree, tmp, out, kin_c, kin_f.sz_w() + 1)
         vals = [float(v) for v in run([str(exe)]).stdout.split()[:12]]
@@ -261,7 +252,7 @@ def main() -> None:
               f"({p_pk:.2f}-{q_pk:.2f}), Pinocchio / our kinematics {r_ik:.2f}x "
               f"({p_ik:.2f}-{q_ik:.2f})")
         print(f"  export {t_export:.2f} s + gcc {t_gcc:.2f} s = {t_export + t_gcc:.2f} s")
-        lines = [f"`python benchmarks/bench_export.py{' --quick' if quick else ''}` on "
+        lines = ["`python benchmarks/bench_export.py` on "
                  f"{platform.machine()}, {os.cpu_count()} cores, CasADi {ca.__version__}, "
                  f"{time.strftime('%Y-%m-%d %H:%M')}, load average {load:.1f} (before) / "
                  f"{os.getloadavg()[0]:.1f} (after); {ROUNDS} rounds of {CALLS} calls of each, "
@@ -280,25 +271,6 @@ def main() -> None:
                  f"{t_export + t_gcc:.2f} s."]
         write_block(ROOT / "docs" / "performance.md", "bench_export", "\n".join(lines),
                     "Performance")
-
-        counts = [1, 2, 4, 8, 16] if quick else [1, 2, 4, 8, 16, 32, 64]
-        print("\nsphere obstacles (each seen by the 3 control points: 3 nodes + 3 leaves):")
-        print("  obstacles  leaves  SX instr.  export s  gcc s   ns/call")
-        rows = []
-        for k in counts:
-            t = compilable(build_tree(load_spec_text(obstacle_spec(k), "obs.yaml",
-                                                     ROOT / "examples")))
-            n_instr = t.compile(native=False).functions["policy"].n_instructions()
-            te, tg, ns, _ = export_and_build(t, tmp)
-            rows.append((k, len(t.leaves), n_instr, te, tg, ns))
-            print(f"  {k:9d}  {len(t.leaves):6d}  {n_instr:9d}  {te:8.2f}  {tg:5.2f}  {ns:8.1f}")
-        ks = np.array([r[0] for r in rows], float)
-        for col, label in ((5, "ns per call"), (4, "gcc s"), (2, "instructions")):
-            ys = np.array([r[col] for r in rows], float)
-            slope, icpt = np.polyfit(ks, ys, 1)
-            resid = np.max(np.abs(ys - (slope * ks + icpt)) / ys)
-            print(f"  linear fit of {label}: {icpt:.3g} + {slope:.3g} per obstacle "
-                  f"(largest relative residual {resid:.1%})")
 
 
 if __name__ == "__main__":
