@@ -202,7 +202,7 @@ def test_leaf_c_is_the_same_at_every_flag_set(tmp_path, compiler):
         if flags == ["-O2"] and platform.machine() == "x86_64":
             symbols = subprocess.run(["nm", str(lib)], capture_output=True, text=True).stdout
             for prefix in prefixes.values():  # the AVX2 + FMA copy is there
-                assert f"{prefix}_eval_v3" in symbols
+                assert f"{prefix}_eval_avx2" in symbols
         for name in names:
             f, ref = ca.external(prefixes[name], str(lib)), tree.leaves[name]._function(len(P))
             for z in Z[name]:

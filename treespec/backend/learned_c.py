@@ -151,18 +151,18 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
         "SP_PO": sparsity_text(n, 1), "SP_M": sparsity_text(n, n),
         "SP_PHI": sparsity_text(1, 1),
     }
-    src.append(with_v3_copy(fill_template("learned_leaf.c.in", values), prefix))
+    src.append(with_avx2_copy(fill_template("learned_leaf.c.in", values), prefix))
     return "".join(src)
 
 
-def with_v3_copy(text: str, prefix: str) -> str:
+def with_avx2_copy(text: str, prefix: str) -> str:
     """The leaf's C with its body (between the EVAL markers) also built for AVX2 + FMA:
-    a copy named ``<prefix>_eval_v3`` with that target, for the entry point's dispatch."""
+    a copy named ``<prefix>_eval_avx2`` with that target, for the entry point's dispatch."""
     begin, end = "/* @EVAL_BEGIN@ */\n", "/* @EVAL_END@ */\n"
     i, j = text.index(begin), text.index(end)
     body = text[i + len(begin):j]
     copy = body.replace(f"static int {prefix}_eval(",
-                        f"TREESPEC_V3 static int {prefix}_eval_v3(", 1)
+                        f"TREESPEC_AVX2 static int {prefix}_eval_avx2(", 1)
     return (text[:i] + body + "#ifdef TREESPEC_DISPATCH\n" + copy + "#endif\n" +
             text[j + len(end):])
 
