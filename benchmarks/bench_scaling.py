@@ -24,9 +24,8 @@ from pathlib import Path
 import numpy as np
 from _report import write_block
 from _timing import alternate_timed, arguments
-from bench_export import ROOT, obstacle_spec
+from bench_export import ROOT, export_and_build, obstacle_spec
 
-from treespec.backend.codegen import STRICT_FLAGS
 from treespec.policy import compilable
 from treespec.spec import load_spec_text
 from treespec.tree import build_tree
@@ -37,17 +36,10 @@ Q = ["0.1", "-0.3", "0.2", "-2.0", "0.1", "1.9", "0.7"]
 def build(k: int, tmp: Path) -> dict:
     tree = compilable(build_tree(load_spec_text(obstacle_spec(k), "obs.yaml",
                                                 ROOT / "examples")))
-    t0 = time.perf_counter()
-    policy = tree.compile(native=False)
-    out = tmp / tree.name
-    policy.export_c(out, build=False)
-    t1 = time.perf_counter()
-    exe = out / "example"
-    subprocess.run(["cc", *STRICT_FLAGS, "-o", str(exe), str(out / "example_main.c"),
-                    str(out / f"{tree.name}.c"), "-lm"], check=True)
-    t2 = time.perf_counter()
-    return {"k": k, "leaves": len(tree.leaves), "exe": exe, "export": t1 - t0, "gcc": t2 - t1,
-            "instructions": policy.functions["policy"].n_instructions()}
+    n_instr = tree.compile(native=False).functions["policy"].n_instructions()
+    t_export, t_gcc, out = export_and_build(tree, tmp)
+    return {"k": k, "leaves": len(tree.leaves), "exe": out / "example", "export": t_export,
+            "gcc": t_gcc, "instructions": n_instr}
 
 
 def main() -> None:
