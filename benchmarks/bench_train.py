@@ -8,7 +8,9 @@ In one run on this machine (2 torch threads):
      against evaluating the fixed terms with CasADi per sample inside the loop;
   2. a full end-to-end training run on 14 demonstrations;
   3. per-call cost of the trained policy (Python fast path and exported C at
-     -O2 and -O3 -ffast-math), against the floor of its sin/cos evaluations.
+     -O2 and -O3 -march=native), against the floor of its sin/cos evaluations
+     (bench_learned_c.py has the exported C at every flag set).
+Writes the ``bench_train`` block of docs/performance.md.
 Usage: python benchmarks/bench_train.py [--quick]
 """
 
@@ -24,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _report import write_block
 
 import treespec
 from treespec.apps.rollout import rollout
@@ -150,6 +153,7 @@ def floor_us(n: int, flags: str, tmp: Path) -> float:
 
 def main() -> None:
     quick = "--quick" in sys.argv
+    load = os.getloadavg()[0]
     torch.set_num_threads(2)
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} "
           f"({torch.get_num_threads()} threads), {time.strftime('%Y-%m-%d')}")
@@ -222,6 +226,31 @@ def main() -> None:
               f"{f2:.1f} us, ratio {t_c2 / f2:.2f}")
         print(f"  exported C, -O3 -march=native: {t_c3:8.1f} us   floor (libm, vectorised) "
               f"{f3:.1f} us, ratio {t_c3 / f3:.2f}")
+        lines = [f"`python benchmarks/bench_train.py{' --quick' if quick else ''}` on "
+                 f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} "
+                 f"({torch.get_num_threads()} threads), {time.strftime('%Y-%m-%d %H:%M')}, load "
+                 f"average {load:.1f} (before) / {os.getloadavg()[0]:.1f} (after); {N} states "
+                 "from 14 demonstrations.", "", "| what | measured |", "|---|---|",
+                 f"| CasADi precompute of the fixed terms (map, 2 threads) | {t_pre:.2f} s, once |",
+                 f"| one end-to-end epoch, analytic Jacobians (batch 256) | {t_fast:.2f} s: "
+                 f"{N / t_fast:.0f} states/s |",
+                 f"| the same with the chain's Jacobian by `vmap(jacrev)` | {t_ad:.2f} s "
+                 f"({t_ad / t_fast:.1f}x) |",
+                 f"| the same with CasADi per sample inside the loop | "
+                 f"{t_fast + t_per_sample:.2f} s ({(t_fast + t_per_sample) / t_fast:.2f}x) |"]
+        if not quick:
+            lines.append(f"| end-to-end training to early stopping (patience {config.patience}) | "
+                         f"{len(result.history)} epochs, {result.seconds:.1f} s; validation loss "
+                         f"{result.initial_loss:.4g} -> {result.best_validation:.4g} (epoch "
+                         f"{result.best_epoch}) |")
+        lines += [f"| {'trained' if not quick else 'initial'} policy per call, Python C fast path "
+                  f"| {t_py:.1f} us |",
+                  f"| the same, CasADi virtual machine (MX) | {t_vm:.1f} us |",
+                  f"| the same, exported C `-O2` | {t_c2:.1f} us ({t_c2 / f2:.2f} of {pairs} "
+                  f"scalar libm sin+cos pairs at `-O2`, {f2:.1f} us) |",
+                  f"| the same, exported C `-O3 -march=native` | {t_c3:.1f} us |"]
+        write_block(ROOT / "docs" / "performance.md", "bench_train", "\n".join(lines),
+                    "Performance")
 
 
 if __name__ == "__main__":
