@@ -26,6 +26,7 @@ from pathlib import Path
 os.environ["TORCHINDUCTOR_CACHE_DIR"] = tempfile.mkdtemp(prefix="treespec-inductor-")
 
 import torch  # noqa: E402
+from _report import write_block  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -87,6 +88,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
+    load = os.getloadavg()[0]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for name, tree, data, batch in workloads(Path(tmp)):
@@ -108,15 +110,19 @@ def main() -> None:
             print(f"{name}: {n} states, batch {batch}: epoch eager {e:.3f} s, compiled "
                   f"{c:.3f} s ({e / c:.2f}x); first step compiling {cold:.1f} s cold, "
                   f"{warm:.1f} s from the cache", flush=True)
-    print(f"\n{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, "
-          f"{time.strftime('%Y-%m-%d')}")
-    print("| workload | states / batch | epoch eager | epoch compiled | eager / compiled | "
-          "compile, cold cache | compile, warm cache |")
-    print("|---|---|---|---|---|---|---|")
+    lines = [f"`python benchmarks/bench_torch_compile.py --repeats {args.repeats}` on "
+             f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} "
+             f"({torch.get_num_threads()} threads), {time.strftime('%Y-%m-%d %H:%M')}, load "
+             f"average {load:.1f} (before) / {os.getloadavg()[0]:.1f} (after); epochs: best of "
+             f"{args.repeats}, alternating.", "",
+             "| workload | states / batch | epoch eager | epoch compiled | eager / compiled | "
+             "compile, cold cache | compile, warm cache |", "|---|---|---|---|---|---|---|"]
     for name, n, batch, e, c, cold, warm in rows:
-        print(f"| {name} | {n} / {batch} | {e:.3f} s | {c:.3f} s | {e / c:.2f}x | {cold:.1f} s "
-              f"| {warm:.1f} s |")
-    print(f"(epochs: best of {args.repeats}, alternating)")
+        lines.append(f"| {name} | {n} / {batch} | {e:.3f} s | {c:.3f} s | {e / c:.2f}x | "
+                     f"{cold:.1f} s | {warm:.1f} s |")
+    print("\n".join(lines))
+    write_block(ROOT / "docs" / "performance.md", "bench_torch_compile", "\n".join(lines),
+                "Performance")
 
 
 if __name__ == "__main__":
