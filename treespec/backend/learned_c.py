@@ -89,20 +89,18 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
             src.append(c_table(f"{prefix}_Lg", np.asarray(
                 metric_factor(ca.DM(w_goal), W, spec, n))))
     sizes = [n, *hidden]
-    if not isotropic:
-        metric = (f"  for (r = 0; r < {n}; ++r)\n    for (c = 0; c < {n}; ++c) {{\n"
-                  f"      double acc = 0.0;\n"
-                  f"      for (k = 0; k < {n}; ++k) acc += L[r * {n} + k] * L[c * {n} + k];\n"
-                  f"      Md[r * {n} + c] = acc;\n    }}\n")
-    else:  # a I + B B^T, B = L - L(w*), a = |L(w*)|_F^2 / n
-        lg = f"    const double *Lg = {prefix}_Lg;\n" if goal_const else ""  # else: the goal's
-        metric = (f"  {{\n{lg}    double a = 0.0;\n"
-                  f"    for (r = 0; r < {n * n}; ++r) {{ a += Lg[r] * Lg[r]; L[r] -= Lg[r]; }}\n"
-                  f"    a /= {n}.0;\n"
-                  f"    for (r = 0; r < {n}; ++r)\n      for (c = 0; c < {n}; ++c) {{\n"
-                  f"        double acc = r == c ? a : 0.0;\n"
-                  f"        for (k = 0; k < {n}; ++k) acc += L[r * {n} + k] * L[c * {n} + k];\n"
-                  f"        Md[r * {n} + c] = acc;\n      }}\n  }}\n")
+    # M_d = L L^T, or a I + B B^T with B = L - L(w*) and a = |L(w*)|_F^2 / n: for the
+    # second, L becomes B and a goes on the diagonal of the one product loop below
+    metric = "  {\n    double a = 0.0;\n"
+    if isotropic:
+        if goal_const:  # else Lg comes from the goal's latent image (GOAL)
+            metric += f"    const double *Lg = {prefix}_Lg;\n"
+        metric += (f"    for (r = 0; r < {n * n}; ++r) {{ a += Lg[r] * Lg[r]; L[r] -= Lg[r]; }}\n"
+                   f"    a /= {n}.0;\n")
+    metric += (f"    for (r = 0; r < {n}; ++r)\n      for (c = 0; c < {n}; ++c) {{\n"
+               f"        double acc = r == c ? a : 0.0;\n"
+               f"        for (k = 0; k < {n}; ++k) acc += L[r * {n} + k] * L[c * {n} + k];\n"
+               f"        Md[r * {n} + c] = acc;\n      }}\n  }}\n")
     mlp = []
     for i in range(len(hidden)):
         inp = "w" if i == 0 else f"h{i - 1}"
