@@ -36,10 +36,8 @@ def test_windows_start_every_half_window_and_hold_the_end():
     data = _data([9, 5], dt=0.1)
     w = windows(data, horizon=0.4)  # 4 steps of 0.1 s, a start every 2 samples
     assert w.target.shape[1] == 4 and len(w) == 6
-    # padded to 32 windows with copies of the first, which weigh nothing
-    assert w.start.shape == (32, 2) and w.target.shape == (32, 4, 2)
-    np.testing.assert_allclose(w.weight.numpy(), [1 / 6] * 6 + [0.0] * 26)
-    np.testing.assert_array_equal(w.target[31].numpy(), w.target[0].numpy())
+    assert w.start.shape == (6, 2) and w.target.shape == (6, 4, 2)
+    np.testing.assert_allclose(w.weight.numpy(), [1 / 6] * 6)
     # demonstration 0: starts 0, 2, 4, 6; demonstration 1: starts 0, 2
     np.testing.assert_array_equal(w.start[:6, 0].numpy(), [0, 2, 4, 6, 0, 2])
     np.testing.assert_array_equal(w.start[4:6, 1].numpy(), [10, 12])
@@ -133,12 +131,11 @@ def test_the_torch_policy_is_the_compiled_one():
 
 def _window_loss_of(policy, w) -> float:
     """The window loss by Euler rollouts of a compiled policy, in numpy."""
-    real = len(w)  # the padding windows weigh nothing
-    x = w.start.numpy()[:real].copy()
+    x = w.start.numpy().copy()
     total = 0.0
     for h in range(w.target.shape[1]):
-        x = x + w.dt[:real, h].numpy()[:, None] * policy.batch(x)
-        total += np.mean(np.sum((x - w.target[:real, h].numpy()) ** 2, axis=1))
+        x = x + w.dt[:, h].numpy()[:, None] * policy.batch(x)
+        total += np.mean(np.sum((x - w.target[:, h].numpy()) ** 2, axis=1))
     return total / w.target.shape[1]
 
 
@@ -171,3 +168,36 @@ def test_the_phase_is_off_by_default_and_for_other_modes(tmp_path):
         tree.source.spec, progress=False, epochs=2, mode="independent", rollout_iterations=3))
     assert result.rollout_history == []
 
+
+
+def test_the_compiled_phase_is_one_graph_for_every_window_count():
+    """torch.compile of the Euler step: the first step (a start that needs no gradient)
+    and data sets with other numbers of windows reuse one graph, and the losses are the
+    eager ones. (Up to 22 windows torch's CPU lowering of a small matrix product guards
+    on the size, so a second graph serves those.)"""
+    from torch._dynamo import config as dynamo_config
+
+    from treespec.learn.rollout_phase import run
+
+    tree = tree_from_text(AFFINE)
+    leaf = tree.leaves["flow"]
+
+    def losses(n, compile):  # two demonstrations of n samples 0.05 s apart
+        rng = np.random.default_rng(n)
+        demos = [Demo(f"d{i}", 0.05 * np.arange(n), rng.normal(size=(n, 2)), np.zeros((n, 2)))
+                 for i in range(2)]
+        data = build_training_data(tree, demos)
+        nodes = check_tree(tree, data, ["flow"])
+        module = LearnedLeafModule(leaf.spec, leaf.dim, leaf.weights)
+        v = velocity_function({"flow": module}, nodes, data.goals, tree.regularization)
+        w = windows(data, 0.2)
+        _, history = run(list(module.parameters()), v, w, 3, 1e-3, compile, lambda: None)
+        return len(w), np.array([h for _, h in history])
+
+    torch._dynamo.reset()
+    with dynamo_config.patch(error_on_recompile=True):
+        compiled = [losses(n, True) for n in (41, 61)]
+    eager = [losses(n, False) for n in (41, 61)]
+    assert (compiled[0][0], compiled[1][0]) == (40, 60)
+    for (_, c), (_, e) in zip(compiled, eager, strict=True):
+        np.testing.assert_allclose(c, e, rtol=1e-8)

@@ -30,14 +30,10 @@ from .objectives import policy_velocity
 AFFINE_TOLERANCE = 1e-9  # relative: a node's Jacobian and offset agree at every state
 
 
-BLOCK = 32  # windows are padded to a multiple of this: few shapes for torch.compile
-
-
 @dataclass
 class Windows:
     """Rollout windows: starts (W, d), the demonstration at the next H times (W, H, d),
-    the time steps to them (W, H) and each window's weight (W,): 1 / (the real windows'
-    number), 0 for the padding (copies of the first window)."""
+    the time steps to them (W, H) and each window's weight (W,), 1 / W."""
 
     start: torch.Tensor
     target: torch.Tensor
@@ -45,7 +41,7 @@ class Windows:
     weight: torch.Tensor
 
     def __len__(self) -> int:
-        return int((self.weight > 0).sum())
+        return int(self.start.shape[0])
 
 
 @dataclass
@@ -116,10 +112,7 @@ def windows(data: TrainingData, horizon: float) -> Windows:
             starts.append(x[s])
             targets.append(x[s + 1:s + H + 1])
             dts.append(dt[s:s + H])
-    n = len(starts)
-    pad = -n % BLOCK
-    weight = [1.0 / n] * n + [0.0] * pad
-    starts, targets, dts = (a + a[:1] * pad for a in (starts, targets, dts))
+    weight = [1.0 / len(starts)] * len(starts)
     dtype, device = data.q.dtype, data.q.device
     tensor = lambda a: torch.as_tensor(np.array(a), dtype=dtype, device=device)  # noqa: E731
     return Windows(tensor(starts), tensor(targets), tensor(dts), tensor(weight))
@@ -161,14 +154,22 @@ def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
     def step(x, dt):
         return x + dt[:, None] * velocity(x)
 
-    fast = torch.compile(step, dynamic=False) if compile else step
+    # the number of windows varies with the data: compiled with symbolic sizes, one graph
+    # serves every data set of the same dimension (as fast per step as a graph for one
+    # size, measured on LASA; a graph per window count cost a compile of about a minute
+    # for each new count)
+    fast = torch.compile(step, dynamic=True) if compile else step
+    # every step after the first sees a state that requires grad; the first one's too,
+    # so that torch.compile traces one graph instead of two (the state's gradient is
+    # the input gradient the backward pass computes for the later steps anyway)
+    train_windows = Windows(w.start.clone().requires_grad_(True), w.target, w.dt, w.weight)
     opt = torch.optim.Adam(params, lr=lr)
     history: list[tuple[int, float]] = []
     best, best_loss = None, float("inf")
     for i in range(iterations + 1):
         final = i == iterations
         with torch.set_grad_enabled(not final):  # the last weights: a forward pass only
-            loss = window_loss(step if final else fast, w)
+            loss = window_loss(step, w) if final else window_loss(fast, train_windows)
         value = float(loss.detach())
         if not np.isfinite(value):
             raise TreespecError(f"the rollout phase diverged at iteration {i} (loss {value}); "
