@@ -62,3 +62,46 @@ def test_multi_block_deployment_with_frame_anchors_matches_the_single_graph(rng)
             phi_ref = float(policy.functions["potential"](q, P))
             assert abs(float(deployed["c_potential"](q, P)) - phi_ref) <= \
                 1e-12 * max(1.0, abs(phi_ref))
+
+
+def test_each_edge_is_built_once_though_two_blocks_need_it(monkeypatch):
+    """An affine node under the hand carries 13 obstacle nodes, so its leaves fill two
+    blocks of 12: the blocks and the whole graph call one edge Function
+    per map, whose expression is built once, and the deployed policy equals the graph's."""
+    obstacles = "".join(
+        f"  d{i}: {{parent: shifted, map: {{type: sphere_distance, "
+        f"center: [0.5, {0.1 * i - 0.6:.2f}, 0.4], radius: 0.05}}}}\n" for i in range(13))
+    leaves = "".join(f"  avoid{i}: {{node: d{i}, type: obstacle}}\n" for i in range(13))
+    text = (ROOT / "examples" / "panda_reach.yaml").read_text()
+    spec = yaml.safe_load(text)
+    robot = yaml.safe_dump({"robot": spec["robot"]})
+    tree = tree_from_text(f"""
+treespec: 1
+name: shared_edge
+{robot}nodes:
+  hand: {{parent: root, map: {{type: frame_point, frame: panda_hand}}}}
+  shifted: {{parent: hand, map: {{type: affine, A: [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
+                                  b: [0.0, 0.0, 0.1]}}}}
+{obstacles}leaves:
+{leaves}""")
+    built: dict[str, int] = {}  # node -> how many times its edge's expression was built
+
+    def counting(name, edge):
+        def expression(x, P):
+            built[name] = built.get(name, 0) + 1
+            return type(edge).expression(edge, x, P)
+        return expression
+
+    for node in tree.task_nodes():
+        if not node.edge.from_config:
+            monkeypatch.setattr(node.edge, "expression", counting(node.name, node.edge))
+    groups = partition(tree)
+    assert [len(g) for g in groups] == [12, 1]
+    deployed = deploy_functions(tree)
+    policy = tree.compile(native=False)
+    q = np.array([0.1, -0.3, 0.2, -2.0, 0.1, 1.8, 0.6])
+    P = tree.params.defaults
+    ref = np.asarray(policy.functions["policy"](q, P)).ravel()
+    got = np.asarray(deployed["c_policy"](q, P)).ravel()
+    assert np.abs(got - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
+    assert built == {"shifted": 1, **{f"d{i}": 1 for i in range(13)}}

@@ -58,11 +58,19 @@ class EdgeMap:
         raise NotImplementedError
 
     def forward(self, x: Any, P: Any) -> tuple[Any, Any]:
-        """Child coordinates ``y`` (out_dim) and edge Jacobian ``dy/dx`` (out_dim x in_dim)."""
-        xs = ca.SX.sym("x", self.in_dim)
-        ps = ca.SX.sym("P", P.shape[0])
-        y = self.expression(xs, ps)
-        f = ca.Function("edge", [xs, ps], [y, ca.jacobian(y, xs)])
+        """Child coordinates ``y`` (out_dim) and edge Jacobian ``dy/dx`` (out_dim x in_dim).
+
+        The edge's Function (its expression and CasADi's Jacobian of it) is built once per
+        map and called wherever the edge is needed: by every deployment block whose leaves
+        sit below it, by the whole graph, by training's function."""
+        n = int(P.shape[0])
+        f = self.__dict__.get("_edge_function")
+        if f is None or f.size1_in(1) != n:
+            xs = ca.SX.sym("x", self.in_dim)
+            ps = ca.SX.sym("P", n)
+            y = self.expression(xs, ps)
+            f = ca.Function("edge", [xs, ps], [y, ca.jacobian(y, xs)])
+            self._edge_function = f
         value, jac = f(x, P)
         return value, jac
 
