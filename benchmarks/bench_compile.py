@@ -10,7 +10,13 @@ In one run on this machine:
     finger tips, links 4 and 6) each kept off 64 sphere obstacles (323 leaves):
     YAML -> Tree, Tree -> the deployed C text (``policy.export_c(build=False)``:
     graph building and code generation, no compiler), in CPU seconds of this
-    process (``time.process_time``), median of ``--repeats``.
+    process (``time.process_time``), median of ``--repeats``;
+  * how the fast path builds the Panda example's C: the whole deployed text at -O2
+    (as before 2026-12-18), without the potential (``-DTREESPEC_POLICY_ONLY``, what
+    it builds now), and with GCC's -fno-schedule-insns2 or -O1 on top: the compiler's
+    wall time and the library's call time (ctypes, one state), each as the median of
+    per-round ratios to the first, the builds alternating for ``--repeats`` rounds and
+    the calls in blocks of 50 for 40 rounds.
 Writes the ``bench_compile`` block of docs/performance.md.
 
     python benchmarks/bench_compile.py [--repeats 5]
@@ -28,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 from _report import write_block
+from _timing import alternate, alternate_timed
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "panda_reach.yaml"
@@ -102,6 +109,57 @@ def obstacle_times(k: int, repeats: int) -> tuple[int, dict[str, float]]:
     return len(tree.leaves), {key: statistics.median(v) for key, v in out.items()}
 
 
+def build_variants(repeats: int) -> dict[str, dict[str, dict[str, float]]]:
+    """{"gcc": ..., "call": ...}: the alternating results (see _timing) of building the
+    Panda example's fast-path C in four ways, and of calling each library."""
+    import subprocess
+
+    import treespec
+    from treespec.backend import native
+    from treespec.backend.codegen import deployed_c
+    from treespec.policy import compilable
+
+    tree = compilable(treespec.load(SPEC))
+    d = deployed_c(tree)
+    fname = d.name + "_casadi_policy"
+    text = d.text + native.WRAPPER.format(
+        fname=fname, sz_arg=d.sizes["arg"], sz_res=d.sizes["res"], sz_iw=d.sizes["iw"],
+        sz_w=d.sizes["w"], nq=tree.robot.dof, npar=tree.params.size, nout=tree.robot.dof)
+    only = "-DTREESPEC_POLICY_ONLY"
+    flags = {"whole text, -O2": ["-O2"], "policy only, -O2": ["-O2", only],
+             "policy only, -O2 -fno-schedule-insns2 (now)": ["-O2", "-fno-schedule-insns2",
+                                                              only],
+             "policy only, -O1": ["-O1", only]}
+    cc = native.compiler_command() or ["cc"]
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp) / "policy.c"
+        src.write_text(text)
+        libs = {k: Path(tmp) / f"v{i}.so" for i, k in enumerate(flags)}
+
+        def build(k):
+            def run() -> float:
+                t0 = time.perf_counter()
+                subprocess.run([*cc, *flags[k], "-shared", "-fPIC", "-o", str(libs[k]),
+                                str(src), "-lm"], check=True)
+                return time.perf_counter() - t0
+            return run
+
+        gcc = alternate_timed({k: build(k) for k in flags}, max(repeats, 3))
+        q = np.array([0.1, -0.3, 0.2, -2.0, 0.1, 1.8, 0.6])
+        calls, outs = {}, []
+        for k, lib in libs.items():
+            f = native.NativeFunction(lib, fname, tree.robot.dof, tree.params.size,
+                                      tree.robot.dof, tree.params.defaults)
+            b = f.buffers()
+            b.q[:] = q
+            f.call(b, f.defaults_ptr)
+            outs.append(b.out.copy())
+            calls[k] = lambda f=f, b=b: f._one(b.pq, f.defaults_ptr, b.pout)
+        for o in outs:  # the same policy every way
+            assert np.abs(o - outs[0]).max() <= 1e-12 * max(1.0, np.abs(outs[0]).max())
+        return {"gcc": gcc, "call": alternate(calls, 40, 50)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeats", type=int, default=5)
@@ -113,7 +171,7 @@ def main() -> None:
              ""),
             ("Panda example: Tree -> CasADi Functions (all of them)",
              f"{panda['graph'] * 1e3:.1f} ms", ""),
-            ("Panda example: YAML -> callable policy, C fast path built cold (gcc -O2)",
+            ("Panda example: YAML -> callable policy, C fast path built cold (see below)",
              f"{panda['cold'] * 1e3:.1f} ms", "<= 500 ms"),
             ("Panda example: YAML -> callable policy, C fast path from the cache",
              f"{panda['warm'] * 1e3:.1f} ms", ""),
@@ -127,6 +185,18 @@ def main() -> None:
     for what, value, goal in rows:
         lines.append(f"| {what} | {value} | {goal} |")
         print(f"{what:78s} {value:>12s}  {goal}")
+    variants = build_variants(args.repeats)
+    lines += ["", "The Panda example's fast-path C, built four ways (ratios to the first: "
+              "median of rounds, 10th-90th percentile):", "",
+              "| build | compiler wall time | ratio | call (ctypes, one state) | ratio |",
+              "|---|---|---|---|---|"]
+    for k, g in variants["gcc"].items():
+        c = variants["call"][k]
+        line = (f"| {k} | {g['s'] * 1e3:.0f} ms | {g['ratio']:.2f} ({g['p10']:.2f}-"
+                f"{g['p90']:.2f}) | {c['s'] * 1e6:.2f} us | {c['ratio']:.2f} ({c['p10']:.2f}-"
+                f"{c['p90']:.2f}) |")
+        lines.append(line)
+        print(line)
     block = (f"`python benchmarks/bench_compile.py --repeats {args.repeats}` on "
              f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
              f"{time.strftime('%Y-%m-%d %H:%M')}, load average {load:.1f} (before) / "

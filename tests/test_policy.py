@@ -36,6 +36,25 @@ def test_native_backend_is_used_and_agrees_with_casadi(tree, policy, rng):
     assert np.abs(policy.batch(Q) - ref).max() <= 1e-12 * max(1, np.abs(ref).max())
 
 
+def test_the_native_library_leaves_the_potential_out(policy, rng):
+    """The fast path builds the deployed C with TREESPEC_POLICY_ONLY: the library has the
+    policy and not the potential (which Python evaluates through CasADi); the same text
+    without the macro, as the export builds it, has both."""
+    import ctypes
+
+    from treespec.backend.native import compile_shared
+
+    name = f"{policy.name}_casadi_potential"
+    lib = ctypes.CDLL(str(policy._native._lib._name))
+    assert hasattr(lib, f"{policy.name}_casadi_policy") and not hasattr(lib, name)
+    text = policy.deployed_c().text
+    assert text.count("#ifndef TREESPEC_POLICY_ONLY") == 1
+    full = ctypes.CDLL(str(compile_shared("potential_check", text, ("-O0",))))
+    assert hasattr(full, name)
+    q = inside(rng, policy._tree, 1)[0]
+    assert np.isfinite(policy.potential(q))
+
+
 def test_batch_equals_single_calls(policy, rng):
     Q = rng.uniform(-1, 1, size=(100, 7))
     single = np.stack([policy(q) for q in Q])

@@ -135,8 +135,25 @@ def deployed_c(tree) -> DeployedC:
         src = Path(cg.generate(tmp + "/")).read_text()
     for prefix in [f.name() for f in (*leaves.values(), *kernels.values())]:
         src = _link(src, prefix)
+    src = _potential_optional(src, deployed[1].name())
     text = FAST_MATH_GUARD + _mark_parameters_used(src) + extra
     return DeployedC(tree.name, text, sizes, bool(extra))
+
+
+POLICY_ONLY = "TREESPEC_POLICY_ONLY"
+
+
+def _potential_optional(src: str, potential: str) -> str:
+    """CasADi's code of the potential (generated after the policy's, to the end of its
+    text) inside ``#ifndef TREESPEC_POLICY_ONLY``: the Python fast path calls only the
+    policy and builds the same text with that macro, so gcc never sees the potential
+    (a fifth of the Panda example's C)."""
+    marker = f"/* {potential}:("
+    if src.count(marker) != 1:
+        raise ExportError(f"internal error: CasADi's code for {potential} was not recognised "
+                          f"({src.count(marker)} matches); please report it")
+    i = src.index(marker)
+    return f"{src[:i]}#ifndef {POLICY_ONLY}\n{src[i:]}#endif /* {POLICY_ONLY} */\n"
 
 
 _DEFINITION = re.compile(r"^(?:static )?[A-Za-z_][\w \*]*\b\w+\(([^()]*)\)\s*\{\s*$")

@@ -118,6 +118,18 @@ def find_compiler() -> str | None:
 
 
 @cache
+def _quick_o2(cmd: tuple[str, ...]) -> tuple[str, ...]:
+    """GCC's flags that shorten an -O2 build of straight-line code at no measurable cost
+    per call: without the second instruction-scheduling pass the Panda example's policy
+    built in about 0.9x the time, its calls the same (docs/performance.md#bench-compile).
+    Only for a compiler that is GCC by its file name; others get plain -O2."""
+    if not cmd:
+        return ()
+    name = Path(shutil.which(cmd[-1]) or cmd[-1]).resolve().name
+    return ("-fno-schedule-insns2",) if "gcc" in name and "clang" not in name else ()
+
+
+@cache
 def cpu_signature() -> str:
     """What ``-march=native`` code depends on: the CPU's model and feature flags."""
     try:
@@ -195,8 +207,10 @@ def build_native(fname: str, source: str, sizes: dict[str, int], vector_loops: b
     text = source + WRAPPER.format(fname=fname, sz_arg=sizes["arg"], sz_res=sizes["res"],
                                    sz_iw=sizes["iw"], sz_w=sizes["w"], nq=dof, npar=npar,
                                    nout=dof)
-    flags = ("-O3", "-march=native") if vector_loops else ("-O2",)
-    lib = compile_shared(fname, text, flags)
+    # the potential's C is left out (codegen.POLICY_ONLY): this library calls the policy only
+    quick = _quick_o2(tuple(compiler_command() or ()))
+    flags = ("-O3", "-march=native") if vector_loops else ("-O2", *quick)
+    lib = compile_shared(fname, text, (*flags, "-DTREESPEC_POLICY_ONLY"))
     return NativeFunction(lib, fname, dof, npar, dof, defaults)
 
 
