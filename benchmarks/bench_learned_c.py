@@ -8,7 +8,9 @@ each build's `--bench N` loop (its own clock) runs one block per round, the buil
 alternating, the order reversed every other round, beside a floor: the same number of
 scalar libm sin+cos pairs (6000) at -O2. Reported: the median time per call, the median
 per-round ratio to the floor (which moves with the machine's load as the builds do), and
-each build's qdot against the policy's CasADi virtual machine (MX, libm sin/cos).
+each build's qdot against the policy's CasADi virtual machine (MX, libm sin/cos). For the
+float32 path (-DTREESPEC_LEARNED_FLOAT32) also each leaf's outputs (p, M, Phi) against its
+MX at 1000 random node states, the largest error relative to the largest entry.
 Usage: python benchmarks/bench_learned_c.py [--rounds 15] [--block 300]
 """
 
@@ -37,8 +39,13 @@ BUILDS = [
     ("gcc -O2, no AVX2 dispatch (SSE2 vectors)", "gcc", "-O2 -DTREESPEC_NO_DISPATCH"),
     ("gcc -O2, scalar loops", "gcc", "-O2 -DTREESPEC_SCALAR"),
     ("gcc -O3 -march=native", "gcc", "-O3 -march=native"),
+    ("gcc -O2, float32 learned leaves", "gcc", "-O2 -DTREESPEC_LEARNED_FLOAT32"),
+    ("gcc -O3 -march=native, float32 learned leaves", "gcc",
+     "-O3 -march=native -DTREESPEC_LEARNED_FLOAT32"),
     ("clang -O2", "clang", "-O2"),
     ("clang -O3 -march=native", "clang", "-O3 -march=native"),
+    ("clang -O3 -march=native, float32 learned leaves", "clang",
+     "-O3 -march=native -DTREESPEC_LEARNED_FLOAT32"),
 ]
 
 FLOOR = r"""
@@ -101,6 +108,34 @@ def qdot(exe: Path) -> np.ndarray:
     return np.array([float(t) for t in line.split()[1:]])
 
 
+def float32_leaf_errors(pol, n: int = 1000) -> dict[str, float]:
+    """Per learned leaf: the largest |C float32 - MX| / max(1, max |MX|) over its outputs
+    at ``n`` node states drawn around the leaf's goal (the C built at -O2)."""
+    import casadi as ca
+
+    from treespec.backend.learned_c import leaf_prefix, leaf_source
+    from treespec.backend.native import compile_shared
+
+    tree, P = pol._tree, pol.params.defaults
+    rng = np.random.default_rng(1)
+    out = {}
+    for name, leaf in tree.leaves.items():
+        if not leaf.learnable:
+            continue
+        prefix = leaf_prefix(tree, name)
+        lib = compile_shared(prefix + "_f32", "#include <math.h>\n" +
+                             leaf_source(prefix, leaf, len(P)),
+                             ("-O2", "-DTREESPEC_LEARNED_FLOAT32"))
+        f, ref = ca.external(prefix, str(lib)), leaf._function(len(P))
+        worst = 0.0
+        for z in rng.normal(0.0, 0.3, size=(n, leaf.dim)) + np.array([0.4, 0.0, 0.4]):
+            for got, want in zip(f(z, P), ref(z, P), strict=True):
+                got, want = np.asarray(got), np.asarray(want)
+                worst = max(worst, float(np.abs(got - want).max() / max(1.0, np.abs(want).max())))
+        out[name] = worst
+    return out
+
+
 def main() -> None:
     args, load = arguments(15, 300)
     pol = policy()
@@ -130,6 +165,11 @@ def main() -> None:
                      f"({r['p10']:.3f}-{r['p90']:.3f}) | {err} |")
         print(f"{label:48s} {1e6 * r['s']:8.1f} us  ratio {r['ratio']:.3f} "
               f"({r['p10']:.3f}-{r['p90']:.3f})  {err}")
+    f32 = float32_leaf_errors(pol)
+    lines += ["", "float32 learned leaves against their MX in double, 1000 node states each "
+              "(the largest error relative to the largest entry): " +
+              ", ".join(f"{k} {v:.1e}" for k, v in f32.items()) + "."]
+    print(lines[-1])
     missing = [b[0] for b in BUILDS if b not in builds]
     block = (f"`python benchmarks/bench_learned_c.py --rounds {args.rounds} --block {args.block}` "
              f"on {platform.machine()}, {os.cpu_count()} cores, "

@@ -217,3 +217,73 @@ def test_fast_math_is_refused(tmp_path):
     proc = subprocess.run(["cc", "-O2", "-ffast-math", "-c", "-o", str(tmp_path / "k.o"),
                            str(tmp_path / "k.c")], capture_output=True, text=True)
     assert proc.returncode != 0 and "without -ffast-math" in proc.stderr
+
+
+FLOAT32 = "-DTREESPEC_LEARNED_FLOAT32"
+FLOAT_SETS = [["-O0", FLOAT32], ["-O2", FLOAT32], ["-O2", "-DTREESPEC_SCALAR", FLOAT32],
+              ["-O3", "-march=native", FLOAT32]]
+
+
+@pytest.mark.parametrize("compiler", _compilers())
+@pytest.mark.parametrize("flags", FLOAT_SETS, ids=" ".join)
+def test_float32_sincos_kernel_against_libm(tmp_path, flags, compiler):
+    """The float kernel (8 lanes per vector) over its range, to 4000 where libm's sinf
+    takes over, at the quadrant boundaries and the switch, against double sin and cos
+    of the same float arguments."""
+    src = (TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", "t")
+    lib = _build(tmp_path, "kf", "#include <math.h>\n" + src +
+                 "void run(const float *x, float *s, float *c, int n)"
+                 " { t_sincos(x, s, c, n); }\n", compiler, flags)
+    run = ctypes.CDLL(str(lib)).run
+    rng = np.random.default_rng(2)
+    edges = ((2 * np.arange(-1000, 1000) + 1) * (np.pi / 4)).astype(np.float32)
+    edges = np.concatenate([np.nextafter(edges, np.float32(np.inf)), edges,
+                            np.nextafter(edges, np.float32(-np.inf))])
+    x = np.concatenate([rng.uniform(-10, 10, 5000), rng.uniform(-4000, 4000, 5000), edges,
+                        [0.0, np.pi / 2, 3999.9, 4000.0, 4000.5, -4000.5, 1e5, -3e6],
+                        np.arange(-20, 21) * np.pi / 2]).astype(np.float32)
+    x = np.concatenate([x, rng.uniform(-3, 3, 5 + (-x.size) % 8).astype(np.float32)])
+    assert x.size % 8 == 5
+    s, c = np.empty_like(x), np.empty_like(x)
+    ptr = ctypes.c_void_p
+    run(ptr(x.ctypes.data), ptr(s.ctypes.data), ptr(c.ctypes.data), ctypes.c_int(x.size))
+    exact = x.astype(np.float64)
+    # a few float ulps of 1 (2^-24 = 6e-8): the reduction's k pi/2 is exact in the first
+    # two parts, the polynomials' tails are below 2e-9, the rest is float rounding
+    assert np.abs(s - np.sin(exact)).max() <= 3e-7
+    assert np.abs(c - np.cos(exact)).max() <= 3e-7
+
+
+@pytest.mark.parametrize("compiler", _compilers())
+def test_float32_leaves_against_double(tmp_path, compiler):
+    """The leaves' C in float (-DTREESPEC_LEARNED_FLOAT32) at each flag set against their
+    MX in double: p, M and Phi within 1e-4 of the largest entry (docs/deploy.md has the
+    measured error)."""
+    import casadi as ca
+
+    from treespec.backend.learned_c import leaf_prefix, leaf_source
+
+    tree = tree_from_text(ISOTROPIC)
+    for i, leaf in enumerate(tree.leaves.values()):
+        if leaf.learnable:
+            leaf.set_weights(random_weights(leaf.spec, leaf.dim, i))
+    P = tree.params.defaults
+    rng = np.random.default_rng(4)
+    names = ("l2", "l3", "l6")
+    prefixes = {name: leaf_prefix(tree, name) for name in names}
+    source = "#include <math.h>\n" + "".join(
+        leaf_source(prefixes[name], tree.leaves[name], len(P)) for name in names)
+    Z = {name: rng.normal(scale=1.5, size=(10, tree.leaves[name].dim)) for name in names}
+    worst = 0.0
+    for k, flags in enumerate(FLOAT_SETS):
+        lib = _build(tmp_path, f"leavesf{k}", source, compiler, flags)
+        for name in names:
+            f, ref = ca.external(prefixes[name], str(lib)), tree.leaves[name]._function(len(P))
+            for z in Z[name]:
+                for got, want in zip(f(z, P), ref(z, P), strict=True):
+                    got, want = np.asarray(got), np.asarray(want)
+                    scale = max(1.0, np.abs(want).max())
+                    err = np.abs(got - want).max() / scale
+                    assert err <= 1e-4
+                    worst = max(worst, err)
+    assert worst > 1e-9  # float arithmetic (the double build is within 1e-12)

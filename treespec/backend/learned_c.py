@@ -6,7 +6,9 @@ same leaf, (z, params) -> (p, M, Phi) exactly as :mod:`treespec.tree.leaves.lear
 defines it, as plain C99 loops: the weights are ``static const`` tables, each
 layer's sin and cos come from one vectorisable kernel on the shared argument
 (``templates/sincos.c.in``), and all scratch memory is on the stack (about
-``8 D + 4 n^2`` doubles). The deployed policy calls it through a stand-in
+``8 D + 4 n^2`` values). It computes in ``treespec_lr``: double, or float when the
+file is built with ``-DTREESPEC_LEARNED_FLOAT32`` (docs/deploy.md; inputs and outputs
+stay double). The deployed policy calls it through a stand-in
 (:func:`treespec.backend.codegen.deployed_c`), so its C is text on every machine;
 :func:`fast_leaves` builds it into CasADi external Functions, which the tests
 compare with the leaf's MX code.
@@ -36,7 +38,7 @@ def supported(leaf) -> bool:
 
 def c_table(name: str, values, ctype: str = "double") -> str:
     flat = np.asarray(values).ravel()
-    body = ", ".join(repr(float(v)) if ctype == "double" else str(int(v)) for v in flat)
+    body = ", ".join(str(int(v)) if ctype == "int" else repr(float(v)) for v in flat)
     return f"static const {ctype} {name}[{max(flat.size, 1)}] = {{{body or '0'}}};\n"
 
 
@@ -69,36 +71,37 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     ia = [split(n, m)[0] for m in range(M)]
     ib = [split(n, m)[1] for m in range(M)]
     src.append(c_table(f"{prefix}_ia", ia, "int") + c_table(f"{prefix}_ib", ib, "int"))
-    src.append(c_table(f"{prefix}_alpha", [W[f"chain.{m}.alpha"] for m in range(M)]))
-    src.append(c_table(f"{prefix}_beta", [W[f"chain.{m}.beta"] for m in range(M)]))
+    real = "treespec_lr"  # double, or float with -DTREESPEC_LEARNED_FLOAT32 (sincos.c.in)
+    src.append(c_table(f"{prefix}_alpha", [W[f"chain.{m}.alpha"] for m in range(M)], real))
+    src.append(c_table(f"{prefix}_beta", [W[f"chain.{m}.beta"] for m in range(M)], real))
     # per layer the rows theta_s^T (nb, D) then theta_t^T (nb, D), stored [k][i]
     src.append(c_table(f"{prefix}_th", [np.vstack([W[f"chain.{m}.theta_s"].T,
                                                    W[f"chain.{m}.theta_t"].T])
-                                        for m in range(M)]))
+                                        for m in range(M)], real))
     for i in range(len(hidden)):  # transposed, [in][out]: the loops run along outputs
-        src.append(c_table(f"{prefix}_W{i}", W[f"metric.W{i}"].T) +
-                   c_table(f"{prefix}_b{i}", W[f"metric.b{i}"]))
+        src.append(c_table(f"{prefix}_W{i}", W[f"metric.W{i}"].T, real) +
+                   c_table(f"{prefix}_b{i}", W[f"metric.b{i}"], real))
     for k in ("Wd", "bd", "Wo", "bo"):
-        src.append(c_table(f"{prefix}_{k}", W[f"metric.{k}"]))
+        src.append(c_table(f"{prefix}_{k}", W[f"metric.{k}"], real))
     goal_const = leaf.goal.param is None
     isotropic = spec.metric_form == "goal_isotropic"
     if goal_const:
         w_goal = leaf.latent(leaf.goal.const)
-        src.append(c_table(f"{prefix}_wgoal", w_goal))
+        src.append(c_table(f"{prefix}_wgoal", w_goal, real))
         if isotropic:  # L(w*), row-major
             src.append(c_table(f"{prefix}_Lg", np.asarray(
-                metric_factor(ca.DM(w_goal), W, spec, n))))
+                metric_factor(ca.DM(w_goal), W, spec, n)), real))
     sizes = [n, *hidden]
     # M_d = L L^T, or a I + B B^T with B = L - L(w*) and a = |L(w*)|_F^2 / n: for the
     # second, L becomes B and a goes on the diagonal of the one product loop below
-    metric = "  {\n    double a = 0.0;\n"
+    metric = "  {\n    treespec_lr a = 0.0;\n"
     if isotropic:
         if goal_const:  # else Lg comes from the goal's latent image (GOAL)
-            metric += f"    const double *Lg = {prefix}_Lg;\n"
+            metric += f"    const treespec_lr *Lg = {prefix}_Lg;\n"
         metric += (f"    for (r = 0; r < {n * n}; ++r) {{ a += Lg[r] * Lg[r]; L[r] -= Lg[r]; }}\n"
                    f"    a /= {n}.0;\n")
     metric += (f"    for (r = 0; r < {n}; ++r)\n      for (c = 0; c < {n}; ++c) {{\n"
-               f"        double acc = r == c ? a : 0.0;\n"
+               f"        treespec_lr acc = r == c ? a : 0.0;\n"
                f"        for (k = 0; k < {n}; ++k) acc += L[r * {n} + k] * L[c * {n} + k];\n"
                f"        Md[r * {n} + c] = acc;\n      }}\n  }}\n")
     mlp = []
@@ -127,8 +130,9 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
         goal += f"  for (r = 0; r < {n}; ++r) e[r] = w[r] - wg[r];\n"
     if spec.potential == "soft":
         length = soft_length(W)
-        potential = (f"    const double rad = sqrt(acc + {length**2!r});\n"
-                     f"    phi = rad - {length!r};\n"
+        potential = (f"    const treespec_lr rad = TREESPEC_SQRT(acc + (treespec_lr) "
+                     f"{length**2!r});\n"
+                     f"    phi = rad - (treespec_lr) {length!r};\n"
                      f"    for (r = 0; r < {n}; ++r) g[r] = e[r] / rad;\n")
     else:
         potential = (f"    phi = 0.5 * acc;\n"
@@ -136,12 +140,12 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     values = {
         "P": prefix, "N": str(n), "D": str(D), "M": str(M), "NA": str(na), "NB": str(nb),
         "SCALE": repr(float(np.sqrt(2.0 / D))), "EPS": repr(float(spec.metric_eps)),
-        "HIDDEN_DECL": " ".join(f"double h{i}[{h}];" for i, h in enumerate(hidden)),
+        "HIDDEN_DECL": " ".join(f"treespec_lr h{i}[{h}];" for i, h in enumerate(hidden)),
         "MLP": "".join(mlp), "LAST": last, "HLAST": str(hidden[-1]), "GOAL": goal,
         "POTENTIAL": potential, "METRIC": metric,
         "METRIC_FORM": "a I + B B^T, B = L - L(w*), a = |L(w*)|^2 / n" if isotropic
         else "L L^T",
-        "LG_DECL": f"double Lg[{n * n}];" if isotropic and not goal_const else "",
+        "LG_DECL": f"treespec_lr Lg[{n * n}];" if isotropic and not goal_const else "",
         "GOAL_FN": "" if goal_const else fill_template("learned_goal.c.in", {
             "P": prefix, "N": str(n), "ISO": "1" if isotropic else "0"}),
         "NOFF": str(n * (n - 1) // 2), "NPAR": str(n_par),
