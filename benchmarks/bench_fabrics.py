@@ -5,9 +5,11 @@ two sphere obstacles (one sphere per link, at its origin), joint limits. Both
 tools export C: fabrics through ``planner.export_as_c`` (CasADi's code of its
 whole action), treespec through ``export_c`` (one collision leaf with a
 sphere on each of the five links, an attractor, joint limits). Both are built
-with ``cc -std=c99 -O2`` and timed alternately, one process of each per round
-(20,000 calls each, the median per-round ratio reported); build time is the
-wall time from the description to a built binary (tool plus gcc).
+with ``cc -std=c99 -O2`` and timed alternately in short blocks, one process of
+each per round timing ``--block`` calls on its own clock (the order reversed
+every other round; the median per-round ratio and its 10th-90th percentile
+reported); build time is the wall time from the description to a built binary
+(tool plus gcc). Writes the ``bench_fabrics`` block of docs/performance.md.
 
 fabrics pins its own numpy and casadi, so it runs in its own environment:
 ``python -m venv /tmp/fab && /tmp/fab/bin/pip install fabrics``, then
@@ -24,7 +26,6 @@ import argparse
 import json
 import os
 import platform
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -32,6 +33,7 @@ import textwrap
 import time
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[1]
 Q = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785]
 GOAL = [0.5, 0.2, 0.5]
 LINKS = ["panda_link3", "panda_link4", "panda_link5", "panda_link7", "panda_hand"]
@@ -84,6 +86,8 @@ int main(int argc, char **argv) {
 def fabrics_side(folder: Path, urdf: Path) -> None:
     """Build, concretize and export fabrics' planner (run in fabrics' environment)."""
     t0 = time.perf_counter()
+    from importlib.metadata import version
+
     from fabrics.planner.parameterized_planner import ParameterizedFabricPlanner
     from forwardkinematics.urdfFks.generic_urdf_fk import GenericURDFFk
     from mpscenes.goals.goal_composition import GoalComposition
@@ -112,7 +116,8 @@ def fabrics_side(folder: Path, urdf: Path) -> None:
         args += [repr(float(v)) for v in given]
     (folder / "fabrics.json").write_text(json.dumps({
         "inputs": [f.name_in(i) for i in range(f.n_in())], "args": args,
-        "seconds": time.perf_counter() - t0, "instructions": f.n_instructions()}))
+        "seconds": time.perf_counter() - t0, "instructions": f.n_instructions(),
+        "version": version("fabrics")}))
 
 
 def treespec_spec() -> str:
@@ -156,11 +161,15 @@ def main() -> None:
     ap.add_argument("--fabrics-python", default="/tmp/fab/bin/python")
     ap.add_argument("--fabrics-side", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--urdf", type=Path, help=argparse.SUPPRESS)
-    ap.add_argument("--rounds", type=int, default=15)
+    ap.add_argument("--rounds", type=int, default=41)
+    ap.add_argument("--block", type=int, default=200, help="calls per block")
     args = ap.parse_args()
     if args.fabrics_side:
         fabrics_side(args.fabrics_side, args.urdf)
         return
+    from _report import write_block  # the treespec side only (fabrics' has neither)
+    from _timing import alternate_timed
+
     import treespec
     from treespec.tree.robot import robots_dir
 
@@ -186,22 +195,29 @@ def main() -> None:
         ts_tool = time.perf_counter() - t0
         ts_gcc = gcc(folder / "ts", folder / "c" / "example_main.c", folder / "c" / "fabscene.c")
         ts_kb = (folder / "c" / "fabscene.c").stat().st_size / 1024
-        fab_cmd = [str(folder / "fab"), "20000", *info["args"]]
-        ts_cmd = [str(folder / "ts"), "--bench", "20000", *map(str, Q)]
-        ratios, fab_ns, ts_ns = [], [], []
-        for _ in range(args.rounds):
-            f, t = ns_per_call(fab_cmd), ns_per_call(ts_cmd)
-            fab_ns.append(f)
-            ts_ns.append(t)
-            ratios.append(t / f)
-    print(f"fabrics: {info['instructions']} instructions, {fab_kb:.0f} kB of C, build "
-          f"{fab_tool:.1f} s + gcc {fab_gcc:.1f} s, {statistics.median(fab_ns) / 1000:.2f} us "
-          "per call")
-    print(f"treespec: {len(tree.groups['keep_out'].pairs)} pairs, {ts_kb:.0f} kB of C, build "
-          f"{ts_tool:.1f} s + gcc {ts_gcc:.1f} s, {statistics.median(ts_ns) / 1000:.2f} us "
-          "per call")
-    print(f"treespec / fabrics: C call time x{statistics.median(ratios):.3f} (median of "
-          f"{args.rounds} rounds), build time x{(ts_tool + ts_gcc) / (fab_tool + fab_gcc):.3f}")
+        fab_cmd = [str(folder / "fab"), str(args.block), *info["args"]]
+        ts_cmd = [str(folder / "ts"), "--bench", str(args.block), *map(str, Q)]
+        res = alternate_timed({"fabrics": lambda: ns_per_call(fab_cmd),
+                               "treespec": lambda: ns_per_call(ts_cmd)}, args.rounds)
+    fab, ts = res["fabrics"], res["treespec"]
+    build = (ts_tool + ts_gcc) / (fab_tool + fab_gcc)
+    rows = [
+        "| | fabrics | treespec | ratio (goal <= 0.2) |", "|---|---|---|---|",
+        f"| C per call (median of rounds) | {fab['s'] / 1000:.2f} us | {ts['s'] / 1000:.2f} us "
+        f"| {ts['ratio']:.3f} ({ts['p10']:.3f}-{ts['p90']:.3f}) |",
+        f"| build: tool + gcc | {fab_tool:.1f} s + {fab_gcc:.1f} s | {ts_tool:.1f} s + "
+        f"{ts_gcc:.1f} s | {build:.3f} |",
+        f"| C size | {fab_kb:,.0f} kB ({info['instructions']:,} instructions) | "
+        f"{ts_kb:,.0f} kB ({len(tree.groups['keep_out'].pairs)} body-obstacle pairs) | |"]
+    print("\n".join(rows))
+    block = (f"`python benchmarks/bench_fabrics.py --rounds {args.rounds} --block {args.block}` "
+             f"on {platform.machine()}, {os.cpu_count()} cores, "
+             f"{time.strftime('%Y-%m-%d %H:%M')}, load average {load} (before) / "
+             f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} (after); fabrics "
+             f"{info.get('version', '')} in its own environment. Ratios treespec / fabrics: "
+             "per call the median of per-round ratios (10th-90th percentile), the build "
+             "one run each.\n\n" + "\n".join(rows))
+    write_block(ROOT / "docs" / "performance.md", "bench_fabrics", block, "Performance")
 
 
 if __name__ == "__main__":
