@@ -3,14 +3,20 @@
 Part 1: the Panda with spheres fitted to its moving links (``treespec spheres``)
 against 4 boxes and 2 spheres, plus an attractor and joint limits: YAML ->
 compiled C (graph building and gcc, measured separately), the exported C's
-call time at plain -O2 (its example's --bench, blocks of calls alternating
-with the hand-designed example's), and ``policy(q)`` from Python.
+call time at plain -O2, and ``policy(q)`` from Python beside the Panda
+example's.
 
 Part 2: call time, graph-building time, gcc time and C size against the number
 of (sphere, object) pairs, from 1 to ``--max-pairs``, with the fitted exponent
 of call time ~ pairs^k.
 
-Usage: python benchmarks/bench_collision.py [--max-pairs 200]
+Every exported program (part 1's and part 2's) runs its own ``--bench`` loop for
+``--block`` calls per round, all of them alternating for ``--rounds`` rounds
+(the order reversed every other round); reported are the medians of rounds and
+the per-round ratios to the 1-pair build. Writes the ``bench_collision`` block of
+docs/performance.md.
+
+Usage: python benchmarks/bench_collision.py [--max-pairs 500] [--rounds 21] [--block 500]
 """
 
 from __future__ import annotations
@@ -18,7 +24,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
 import subprocess
 import tempfile
 import textwrap
@@ -27,6 +32,8 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from _report import write_block
+from _timing import alternate, alternate_timed
 
 import treespec
 from treespec.spec.models import UrdfRobotSpec
@@ -34,6 +41,7 @@ from treespec.spec.source import SourceMap
 from treespec.tree.geometry.spheres import bodies_yaml, fit_robot
 from treespec.tree.robot import build_urdf_robot
 
+ROOT = Path(__file__).resolve().parents[1]
 Q = [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785]
 OBJECTS = {
     "shelf": "{type: box, size: [0.4, 0.3, 0.02], position: [0.55, 0.0, 0.3]}",
@@ -90,20 +98,18 @@ def build(folder: Path, text: str) -> dict:
             "c_kb": size / 1024, "binary": folder / "bench", "tree": tree}
 
 
-def call_ns(binary: Path, rounds: int = 30) -> float:
-    """Median ns per call over rounds of the example's own timing loop (20,000 calls)."""
-    q = [str(v) for v in Q]
-    out = []
-    for _ in range(rounds):
-        proc = subprocess.run([str(binary), "--bench", "20000", *q], capture_output=True,
-                              text=True, check=True)
-        out.append(float(proc.stdout.split()[0]))
-    return statistics.median(out)
+def block_seconds(binary: Path, block: int) -> float:
+    """Seconds per call of one block of the example's own timing loop."""
+    proc = subprocess.run([str(binary), "--bench", str(block), *map(str, Q)],
+                          capture_output=True, text=True, check=True)
+    return float(proc.stdout.split()[0]) * 1e-9
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-pairs", type=int, default=500)
+    ap.add_argument("--rounds", type=int, default=21)
+    ap.add_argument("--block", type=int, default=500, help="calls per block")
     args = ap.parse_args()
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     print(f"# {platform.machine()} {platform.processor()}, {os.cpu_count()} cores, "
@@ -117,35 +123,65 @@ def main() -> None:
         folder = Path(tmp)
         os.environ["TREESPEC_CACHE"] = str(folder / "cache")  # every C build counted, cold
         probe = replace(moving[-1], spheres=moving[-1].spheres[:1])
-        (folder / "arm.yaml").write_text(bodies_yaml(moving) + bodies_yaml(
-            [probe]).split("bodies:\n", 1)[1].replace(f"  {probe.link}:", "  probe:", 1))
+        arm = bodies_yaml(moving) + bodies_yaml([probe]).split("bodies:\n", 1)[1].replace(
+            f"  {probe.link}:", "  probe:", 1)  # each spec's folder gets it (include:)
         links = [f.link for f in moving]
-        full = build(folder, spec_text(links, list(OBJECTS)))
-        ns = call_ns(full["binary"])
-        policy = full["tree"].compile()
-        q = np.array(Q)
-        reps = [min(_time(policy, q) for _ in range(5)) for _ in range(5)]
-        print(f"Panda, {sum(len(f.spheres) for f in moving)} spheres x 6 objects = "
-              f"{full['pairs']} pairs: graph {full['graph_s']:.1f} s, gcc {full['gcc_s']:.1f} s, "
-              f"C {full['c_kb']:.0f} kB, exported C at -O2 {ns / 1000:.2f} us per call, "
-              f"policy(q) from Python {statistics.median(reps) * 1e6:.2f} us")
-        print("pairs  graph_s  gcc_s   c_kB   ns_per_call")
         rows = []
         sphere_list = [(f.link, len(f.spheres)) for f in moving]
         for target in (1, 10, 30, 100, args.max_pairs):
             bodies, objs, count = _subset(sphere_list, target) if target > 1 else \
                 (["probe"], ["shelf"], 1)
-            r = build(folder, spec_text(bodies, objs))
-            r["ns"] = call_ns(r["binary"], 10)
-            rows.append(r)
-            print(f"{r['pairs']:5d}  {r['graph_s']:7.2f}  {r['gcc_s']:5.2f}  {r['c_kb']:6.0f}  "
-                  f"{r['ns']:11.0f}")
-        P = np.array([r["pairs"] for r in rows], float)
-        k = np.polyfit(np.log(P[1:]), np.log([r["ns"] for r in rows[1:]]), 1)[0]
-        print(f"fitted exponent of call time in pairs (10 and up): {k:.2f}")
-        grow = rows[-1]["graph_s"] / max(rows[1]["graph_s"], 1e-9)
-        print(f"graph time from {rows[1]['pairs']} to {rows[-1]['pairs']} pairs: x{grow:.1f}; "
-              f"C size x{rows[-1]['c_kb'] / rows[1]['c_kb']:.1f}")
+            sub = folder / f"p{target}"
+            sub.mkdir()
+            (sub / "arm.yaml").write_text(arm)
+            rows.append(build(sub, spec_text(bodies, objs)))
+        (folder / "full").mkdir()
+        (folder / "full" / "arm.yaml").write_text(arm)
+        full = build(folder / "full", spec_text(links, list(OBJECTS)))
+        full["label"] = f"{full['pairs']} pairs (6 objects)"
+        for r in rows:
+            r["label"] = f"{r['pairs']} pairs"
+        timed = alternate_timed({r["label"]: (lambda b=r["binary"]: block_seconds(b, args.block))
+                                 for r in [*rows, full]}, args.rounds)
+        policy = full["tree"].compile()
+        example = treespec.load(ROOT / "examples" / "panda_reach.yaml").compile()
+        q = np.array(Q)
+        py = alternate({"panda_reach policy(q)": lambda: example(q),
+                        "collision policy(q)": lambda: policy(q)}, 40, 50)
+    spheres = sum(len(f.spheres) for f in moving)
+    ft, cp = timed[full["label"]], py["collision policy(q)"]
+    lines = ["| what | measured | goal |", "|---|---|---|",
+             f"| {full['pairs']} pairs ({spheres} spheres x 6 objects): YAML -> C text | "
+             f"{full['graph_s']:.1f} s | |",
+             f"| {full['pairs']} pairs: gcc -O2 | {full['gcc_s']:.1f} s ({full['c_kb']:.0f} kB of "
+             f"C) | YAML -> compiled C <= 5 s: {full['graph_s'] + full['gcc_s']:.1f} s |",
+             f"| {full['pairs']} pairs: exported C at plain -O2 | {ft['s'] * 1e6:.2f} us per call "
+             f"| <= 10 us |",
+             f"| {full['pairs']} pairs: `policy(q)` from Python | "
+             f"{cp['s'] * 1e6:.2f} us ({cp['ratio']:.2f}x the Panda example's, "
+             f"{cp['p10']:.2f}-{cp['p90']:.2f}) | <= 15 us |",
+             "", "| pairs | graph (s) | gcc (s) | C (kB) | ns per call (median of rounds) | "
+             "ratio to 1 pair (10th-90th percentile) |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        t = timed[r["label"]]
+        lines.append(f"| {r['pairs']} | {r['graph_s']:.2f} | {r['gcc_s']:.2f} | "
+                     f"{r['c_kb']:.0f} | {t['s'] * 1e9:,.0f} | {t['ratio']:.2f} "
+                     f"({t['p10']:.2f}-{t['p90']:.2f}) |")
+    P = np.array([r["pairs"] for r in rows], float)
+    k = np.polyfit(np.log(P[1:]), np.log([timed[r["label"]]["s"] for r in rows[1:]]), 1)[0]
+    grow = rows[-1]["graph_s"] / max(rows[1]["graph_s"], 1e-9)
+    build_grow = (rows[-1]["graph_s"] + rows[-1]["gcc_s"]) / (rows[1]["graph_s"] + rows[1]["gcc_s"])
+    lines += ["", f"Call time ~ pairs^{k:.2f} (fit over {rows[1]['pairs']}-{rows[-1]['pairs']} "
+              f"pairs; goal <= 1.1); from {rows[1]['pairs']} to {rows[-1]['pairs']} pairs the "
+              f"build (graph and gcc) grows {build_grow:.1f}x (graph alone {grow:.1f}x) and the C "
+              f"{rows[-1]['c_kb'] / rows[1]['c_kb']:.1f}x (goal <= 2x from 10 to 500)."]
+    print("\n".join(lines))
+    block = (f"`python benchmarks/bench_collision.py --max-pairs {args.max_pairs} --rounds "
+             f"{args.rounds} --block {args.block}` on {platform.machine()}, {os.cpu_count()} "
+             f"cores, {time.strftime('%Y-%m-%d %H:%M')}, load average {load} (before) / "
+             f"{' '.join(f'{x:.2f}' for x in os.getloadavg())} (after); spheres fitted in the "
+             "run; every C build cold.\n\n" + "\n".join(lines))
+    write_block(ROOT / "docs" / "performance.md", "bench_collision", block, "Performance")
 
 
 def _time(policy, q, n: int = 50) -> float:
