@@ -142,17 +142,47 @@ def _build(tmp_path, name, source, compiler, flags):
     return lib
 
 
+def _kernel(tmp_path, name, ctype, compiler, flags):
+    """The sin/cos kernel built alone: a function x -> (sin x, cos x) on ``ctype`` arrays."""
+    src = (TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", "t")
+    lib = _build(tmp_path, name, "#include <math.h>\n" + src +
+                 f"void run(const {ctype} *x, {ctype} *s, {ctype} *c, int n)"
+                 " { t_sincos(x, s, c, n); }\n", compiler, flags)
+    run = ctypes.CDLL(str(lib)).run
+
+    def sincos(x):
+        s, c = np.empty_like(x), np.empty_like(x)
+        ptr = ctypes.c_void_p
+        run(ptr(x.ctypes.data), ptr(s.ctypes.data), ptr(c.ctypes.data), ctypes.c_int(x.size))
+        return s, c
+    return sincos
+
+
+def _leaves_source():
+    """The ISOTROPIC tree with random weights, its three learned leaves' names and C
+    prefixes, and their C: the Cholesky metric with a constant goal (l2), the
+    goal-isotropic one with a parameter goal (l3, uneven splits) and with a constant
+    goal (l6)."""
+    from treespec.backend.learned_c import leaf_prefix, leaf_source
+
+    tree = tree_from_text(ISOTROPIC)
+    for i, leaf in enumerate(tree.leaves.values()):
+        if leaf.learnable:
+            leaf.set_weights(random_weights(leaf.spec, leaf.dim, i))
+    names = ("l2", "l3", "l6")
+    prefixes = {name: leaf_prefix(tree, name) for name in names}
+    source = "#include <math.h>\n" + "".join(
+        leaf_source(prefixes[name], tree.leaves[name], tree.params.size) for name in names)
+    return tree, names, prefixes, source
+
+
 @pytest.mark.parametrize("compiler", _compilers())
 @pytest.mark.parametrize("flags", FLAG_SETS, ids=" ".join)
 def test_sincos_kernel_against_libm(tmp_path, flags, compiler):
     """Over the reduction's whole range (to 1e5, where libm takes over) and at its edges:
     the quadrant boundaries (2k + 1) pi/4 a few ulps either side, multiples of pi/2, and
     the 1e5 switch; n = 4k + 3 leaves a tail of 3 for the scalar loop."""
-    src = (TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", "t")
-    lib = _build(tmp_path, "k", "#include <math.h>\n" + src +
-                 "void run(const double *x, double *s, double *c, int n)"
-                 " { t_sincos(x, s, c, n); }\n", compiler, flags)
-    run = ctypes.CDLL(str(lib)).run
+    sincos = _kernel(tmp_path, "k", "double", compiler, flags)
     rng = np.random.default_rng(1)
     edges = (2 * np.arange(-2000, 2000) + 1) * (np.pi / 4)
     edges = np.concatenate([np.nextafter(edges, np.inf), edges, np.nextafter(edges, -np.inf),
@@ -164,16 +194,12 @@ def test_sincos_kernel_against_libm(tmp_path, flags, compiler):
                         np.arange(-20, 21) * np.pi / 2])
     x = np.concatenate([x, rng.uniform(-3, 3, 3 + (-x.size) % 4)])
     assert x.size % 4 == 3
-    s, c = np.empty_like(x), np.empty_like(x)
-    ptr = ctypes.c_void_p
-    run(ptr(x.ctypes.data), ptr(s.ctypes.data), ptr(c.ctypes.data), ctypes.c_int(x.size))
+    s, c = sincos(x)
     # absolute error (one or two ulps of 1; measured 1.1e-16 below |x| = 1e4, 2.2e-16 to
     # 1e5): |r| <= pi/4, the Taylor tail is below 1e-17, k pi/2 is in three parts
     assert np.abs(s - np.sin(x)).max() <= 3e-16
     assert np.abs(c - np.cos(x)).max() <= 3e-16
-    nan = np.array([np.nan, np.inf, -np.inf, 1.0, 2.0])
-    s, c = np.empty_like(nan), np.empty_like(nan)
-    run(ptr(nan.ctypes.data), ptr(s.ctypes.data), ptr(c.ctypes.data), ctypes.c_int(nan.size))
+    s, c = sincos(np.array([np.nan, np.inf, -np.inf, 1.0, 2.0]))
     assert np.isnan(s[:3]).all() and np.isnan(c[:3]).all()
 
 
@@ -184,18 +210,9 @@ def test_leaf_c_is_the_same_at_every_flag_set(tmp_path, compiler):
     goal (n = 3: uneven splits) and with a constant goal (n = 6)."""
     import casadi as ca
 
-    from treespec.backend.learned_c import leaf_prefix, leaf_source
-
-    tree = tree_from_text(ISOTROPIC)
-    for i, leaf in enumerate(tree.leaves.values()):
-        if leaf.learnable:
-            leaf.set_weights(random_weights(leaf.spec, leaf.dim, i))
+    tree, names, prefixes, source = _leaves_source()
     P = tree.params.defaults
     rng = np.random.default_rng(3)
-    names = ("l2", "l3", "l6")  # Cholesky; goal-isotropic, parameter and constant goal
-    prefixes = {name: leaf_prefix(tree, name) for name in names}
-    source = "#include <math.h>\n" + "".join(
-        leaf_source(prefixes[name], tree.leaves[name], len(P)) for name in names)
     Z = {name: rng.normal(scale=1.5, size=(10, tree.leaves[name].dim)) for name in names}
     for k, flags in enumerate(FLAG_SETS):
         lib = _build(tmp_path, f"leaves{k}", source, compiler, flags)
@@ -230,11 +247,7 @@ def test_float32_sincos_kernel_against_libm(tmp_path, flags, compiler):
     """The float kernel (8 lanes per vector) over its range, to 4000 where libm's sinf
     takes over, at the quadrant boundaries and the switch, against double sin and cos
     of the same float arguments."""
-    src = (TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", "t")
-    lib = _build(tmp_path, "kf", "#include <math.h>\n" + src +
-                 "void run(const float *x, float *s, float *c, int n)"
-                 " { t_sincos(x, s, c, n); }\n", compiler, flags)
-    run = ctypes.CDLL(str(lib)).run
+    sincos = _kernel(tmp_path, "kf", "float", compiler, flags)
     rng = np.random.default_rng(2)
     edges = ((2 * np.arange(-1000, 1000) + 1) * (np.pi / 4)).astype(np.float32)
     edges = np.concatenate([np.nextafter(edges, np.float32(np.inf)), edges,
@@ -244,14 +257,15 @@ def test_float32_sincos_kernel_against_libm(tmp_path, flags, compiler):
                         np.arange(-20, 21) * np.pi / 2]).astype(np.float32)
     x = np.concatenate([x, rng.uniform(-3, 3, 5 + (-x.size) % 8).astype(np.float32)])
     assert x.size % 8 == 5
-    s, c = np.empty_like(x), np.empty_like(x)
-    ptr = ctypes.c_void_p
-    run(ptr(x.ctypes.data), ptr(s.ctypes.data), ptr(c.ctypes.data), ctypes.c_int(x.size))
+    s, c = sincos(x)
     exact = x.astype(np.float64)
-    # a few float ulps of 1 (2^-24 = 6e-8): the reduction's k pi/2 is exact in the first
-    # two parts, the polynomials' tails are below 2e-9, the rest is float rounding
-    assert np.abs(s - np.sin(exact)).max() <= 3e-7
-    assert np.abs(c - np.cos(exact)).max() <= 3e-7
+    # about one float ulp of 1 (measured 8.4e-8; 2^-24 = 6e-8): the reduction's k pi/2 is
+    # exact in its first two parts, the polynomials' tails are below 2e-9, the rest is
+    # float rounding
+    assert np.abs(s - np.sin(exact)).max() <= 1.5e-7
+    assert np.abs(c - np.cos(exact)).max() <= 1.5e-7
+    s, c = sincos(np.array([np.nan, np.inf, -np.inf, 1.0, 2.0], dtype=np.float32))
+    assert np.isnan(s[:3]).all() and np.isnan(c[:3]).all()
 
 
 @pytest.mark.parametrize("compiler", _compilers())
@@ -261,18 +275,9 @@ def test_float32_leaves_against_double(tmp_path, compiler):
     measured error)."""
     import casadi as ca
 
-    from treespec.backend.learned_c import leaf_prefix, leaf_source
-
-    tree = tree_from_text(ISOTROPIC)
-    for i, leaf in enumerate(tree.leaves.values()):
-        if leaf.learnable:
-            leaf.set_weights(random_weights(leaf.spec, leaf.dim, i))
+    tree, names, prefixes, source = _leaves_source()
     P = tree.params.defaults
     rng = np.random.default_rng(4)
-    names = ("l2", "l3", "l6")
-    prefixes = {name: leaf_prefix(tree, name) for name in names}
-    source = "#include <math.h>\n" + "".join(
-        leaf_source(prefixes[name], tree.leaves[name], len(P)) for name in names)
     Z = {name: rng.normal(scale=1.5, size=(10, tree.leaves[name].dim)) for name in names}
     worst = 0.0
     for k, flags in enumerate(FLOAT_SETS):
