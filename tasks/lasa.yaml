@@ -12,8 +12,9 @@
 # Training: small batches (the number of Adam steps matters more than their size here),
 # the learning rate decaying from 5e-3 to 1e-5 over 150 epochs, and torch.compile
 # (about 3x faster epochs on CPU; see docs/results-lasa.md); then 60 steps of rollout
-# matching on windows of 0.4 s, which take the rollouts closer to the shapes than more
-# epochs do (docs/learning.md#rollout-matching).
+# matching on windows of 0.8 s, which take the rollouts closer to the shapes than more
+# epochs do (docs/learning.md#rollout-matching; 0.8 s rather than 0.4 s: closer on the
+# shapes measured with both, at the same cost per step).
 treespec: 1
 name: lasa
 robot: {dof: 2}
@@ -31,5 +32,5 @@ train:
   patience: 100
   compile: true
   rollout_iterations: 60
-  rollout_horizon: 0.4
+  rollout_horizon: 0.8
   rollout_lr: 1.0e-3
