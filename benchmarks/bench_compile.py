@@ -122,10 +122,8 @@ def build_variants(repeats: int) -> dict[str, dict[str, dict[str, float]]]:
     tree = compilable(treespec.load(SPEC))
     d = deployed_c(tree)
     fname = d.name + "_casadi_policy"
-    text = d.text + native.WRAPPER.format(
-        fname=fname, sz_arg=d.sizes["arg"], sz_res=d.sizes["res"], sz_iw=d.sizes["iw"],
-        sz_w=d.sizes["w"], nq=tree.robot.dof, npar=tree.params.size, nout=tree.robot.dof)
-    only = "-DTREESPEC_POLICY_ONLY"
+    text = native.native_source(fname, d.text, d.sizes, tree.robot.dof, tree.params.size)
+    only = f"-D{native.POLICY_ONLY}"
     flags = {"whole text, -O2": ["-O2"], "policy only, -O2": ["-O2", only],
              "policy only, -O2 -fno-schedule-insns2 (now)": ["-O2", "-fno-schedule-insns2",
                                                               only],

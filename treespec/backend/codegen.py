@@ -38,7 +38,7 @@ from ..errors import ExportError
 from .blocks import deploy_functions
 from .collision_c import frames_size, kernel_prefix, kernel_source
 from .learned_c import leaf_prefix, leaf_source, supported
-from .native import FAST_MATH_GUARD, compiler_command, find_compiler
+from .native import FAST_MATH_GUARD, POLICY_ONLY, compiler_command, find_compiler
 
 STRICT_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic")
 TEMPLATES = Path(__file__).with_name("templates")
@@ -138,9 +138,6 @@ def deployed_c(tree) -> DeployedC:
     src = _potential_optional(src, deployed[1].name())
     text = FAST_MATH_GUARD + _mark_parameters_used(src) + extra
     return DeployedC(tree.name, text, sizes, bool(extra))
-
-
-POLICY_ONLY = "TREESPEC_POLICY_ONLY"
 
 
 def _potential_optional(src: str, potential: str) -> str:

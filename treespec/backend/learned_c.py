@@ -169,12 +169,12 @@ def with_avx2_copy(text: str, prefix: str) -> str:
             text[j + len(end):])
 
 
-def build_external(prefix: str, source: str) -> ca.Function:
-    """Compile ``source`` (cached) and wrap ``prefix`` with casadi.external.
+def build_external(prefix: str, source: str, flags: tuple[str, ...] = ("-O2",)) -> ca.Function:
+    """Compile ``source`` with ``flags`` (cached) and wrap ``prefix`` with casadi.external.
 
     Raises :class:`~treespec.errors.NativeBuildError` when it cannot be built.
     """
-    lib = compile_shared(prefix, "#include <math.h>\n" + source, ("-O2",))
+    lib = compile_shared(prefix, "#include <math.h>\n" + source, flags)
     return ca.external(prefix, str(lib))
 
 

@@ -39,6 +39,10 @@ FAST_MATH_GUARD = """
 #endif
 """
 
+# The deployed C's potential sits inside #ifndef of this macro (codegen.deployed_c): the
+# fast path, which calls only the policy, builds the text with it defined.
+POLICY_ONLY = "TREESPEC_POLICY_ONLY"
+
 WRAPPER = """
 /* treespec entry points for {fname}: 0 ok, 1 input not finite, 2 result not finite */
 #define TS_SZ_ARG {sz_arg}
@@ -204,14 +208,19 @@ def build_native(fname: str, source: str, sizes: dict[str, int], vector_loops: b
     Raises :class:`NativeBuildError`.
     """
     npar = defaults.size
-    text = source + WRAPPER.format(fname=fname, sz_arg=sizes["arg"], sz_res=sizes["res"],
-                                   sz_iw=sizes["iw"], sz_w=sizes["w"], nq=dof, npar=npar,
-                                   nout=dof)
-    # the potential's C is left out (codegen.POLICY_ONLY): this library calls the policy only
+    text = native_source(fname, source, sizes, dof, npar)
     quick = _quick_o2(tuple(compiler_command() or ()))
     flags = ("-O3", "-march=native") if vector_loops else ("-O2", *quick)
-    lib = compile_shared(fname, text, (*flags, "-DTREESPEC_POLICY_ONLY"))
+    lib = compile_shared(fname, text, (*flags, f"-D{POLICY_ONLY}"))  # the potential left out
     return NativeFunction(lib, fname, dof, npar, dof, defaults)
+
+
+def native_source(fname: str, source: str, sizes: dict[str, int], dof: int, npar: int) -> str:
+    """``source`` with the ``<fname>_one`` and ``<fname>_many`` entry points appended: the
+    text the fast path builds."""
+    return source + WRAPPER.format(fname=fname, sz_arg=sizes["arg"], sz_res=sizes["res"],
+                                   sz_iw=sizes["iw"], sz_w=sizes["w"], nq=dof, npar=npar,
+                                   nout=dof)
 
 
 class _Buffers:
