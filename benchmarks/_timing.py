@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import subprocess
 import time
 
 import numpy as np
@@ -59,3 +60,15 @@ def arguments(rounds: int, block: int) -> tuple[argparse.Namespace, float]:
     parser.add_argument("--rounds", type=int, default=rounds)
     parser.add_argument("--block", type=int, default=block)
     return parser.parse_args(), os.getloadavg()[0]
+
+
+def program_seconds(cmd: list[str]) -> float:
+    """Seconds per call that a timing program reports (stdout starting "<ns> ns per call",
+    as the exported example's ``--bench`` and the benchmarks' own C harnesses print)."""
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+    return float(out.split()[0]) * 1e-9
+
+
+def example_block(exe, block: int, q) -> float:
+    """Seconds per call of one block of ``block`` calls of an exported example at ``q``."""
+    return program_seconds([str(exe), "--bench", str(block), *map(str, q)])

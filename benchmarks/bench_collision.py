@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 from _report import write_block
-from _timing import alternate, alternate_timed
+from _timing import alternate, alternate_timed, example_block
 
 import treespec
 from treespec.spec.models import UrdfRobotSpec
@@ -98,13 +98,6 @@ def build(folder: Path, text: str) -> dict:
             "c_kb": size / 1024, "binary": folder / "bench", "tree": tree}
 
 
-def block_seconds(binary: Path, block: int) -> float:
-    """Seconds per call of one block of the example's own timing loop."""
-    proc = subprocess.run([str(binary), "--bench", str(block), *map(str, Q)],
-                          capture_output=True, text=True, check=True)
-    return float(proc.stdout.split()[0]) * 1e-9
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-pairs", type=int, default=500)
@@ -141,7 +134,7 @@ def main() -> None:
         full["label"] = f"{full['pairs']} pairs (6 objects)"
         for r in rows:
             r["label"] = f"{r['pairs']} pairs"
-        timed = alternate_timed({r["label"]: (lambda b=r["binary"]: block_seconds(b, args.block))
+        timed = alternate_timed({r["label"]: (lambda b=r["binary"]: example_block(b, args.block, Q))
                                  for r in [*rows, full]}, args.rounds)
         policy = full["tree"].compile()
         example = treespec.load(ROOT / "examples" / "panda_reach.yaml").compile()

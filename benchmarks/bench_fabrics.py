@@ -151,11 +151,6 @@ def gcc(out: Path, *sources: Path) -> float:
     return time.perf_counter() - t0
 
 
-def ns_per_call(cmd: list[str]) -> float:
-    out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
-    return float(out.split()[0])
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fabrics-python", default="/tmp/fab/bin/python")
@@ -168,7 +163,7 @@ def main() -> None:
         fabrics_side(args.fabrics_side, args.urdf)
         return
     from _report import write_block  # the treespec side only (fabrics' has neither)
-    from _timing import alternate_timed
+    from _timing import alternate_timed, program_seconds
 
     import treespec
     from treespec.tree.robot import robots_dir
@@ -197,13 +192,13 @@ def main() -> None:
         ts_kb = (folder / "c" / "fabscene.c").stat().st_size / 1024
         fab_cmd = [str(folder / "fab"), str(args.block), *info["args"]]
         ts_cmd = [str(folder / "ts"), "--bench", str(args.block), *map(str, Q)]
-        res = alternate_timed({"fabrics": lambda: ns_per_call(fab_cmd),
-                               "treespec": lambda: ns_per_call(ts_cmd)}, args.rounds)
+        res = alternate_timed({"fabrics": lambda: program_seconds(fab_cmd),
+                               "treespec": lambda: program_seconds(ts_cmd)}, args.rounds)
     fab, ts = res["fabrics"], res["treespec"]
     build = (ts_tool + ts_gcc) / (fab_tool + fab_gcc)
     rows = [
         "| | fabrics | treespec | ratio (goal <= 0.2) |", "|---|---|---|---|",
-        f"| C per call (median of rounds) | {fab['s'] / 1000:.2f} us | {ts['s'] / 1000:.2f} us "
+        f"| C per call (median of rounds) | {fab['s'] * 1e6:.2f} us | {ts['s'] * 1e6:.2f} us "
         f"| {ts['ratio']:.3f} ({ts['p10']:.3f}-{ts['p90']:.3f}) |",
         f"| build: tool + gcc | {fab_tool:.1f} s + {fab_gcc:.1f} s | {ts_tool:.1f} s + "
         f"{ts_gcc:.1f} s | {build:.3f} |",

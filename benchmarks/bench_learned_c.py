@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 from _report import write_block
-from _timing import alternate_timed, arguments
+from _timing import alternate_timed, arguments, example_block
 
 ROOT = Path(__file__).resolve().parents[1]
 Q = [0.1, -0.3, 0.2, -2.0, 0.1, 1.9, 0.7]
@@ -95,12 +95,6 @@ def build(tmp: Path, out: Path, name: str, label: str, compiler: str, flags: str
     return exe
 
 
-def run_block(exe: Path, block: int) -> float:
-    text = subprocess.run([str(exe), "--bench", str(block), *map(str, Q)], capture_output=True,
-                          text=True, check=True).stdout
-    return float(text.split()[0]) * 1e-9
-
-
 def qdot(exe: Path) -> np.ndarray:
     text = subprocess.run([str(exe), *map(str, Q)], capture_output=True, text=True,
                           check=True).stdout
@@ -111,10 +105,7 @@ def qdot(exe: Path) -> np.ndarray:
 def float32_leaf_errors(pol, n: int = 1000) -> dict[str, float]:
     """Per learned leaf: the largest |C float32 - MX| / max(1, max |MX|) over its outputs
     at ``n`` node states drawn around the leaf's goal (the C built at -O2)."""
-    import casadi as ca
-
-    from treespec.backend.learned_c import leaf_prefix, leaf_source
-    from treespec.backend.native import compile_shared
+    from treespec.backend.learned_c import build_external, leaf_prefix, leaf_source
 
     tree, P = pol._tree, pol.params.defaults
     rng = np.random.default_rng(1)
@@ -123,10 +114,9 @@ def float32_leaf_errors(pol, n: int = 1000) -> dict[str, float]:
         if not leaf.learnable:
             continue
         prefix = leaf_prefix(tree, name)
-        lib = compile_shared(prefix + "_f32", "#include <math.h>\n" +
-                             leaf_source(prefix, leaf, len(P)),
-                             ("-O2", "-DTREESPEC_LEARNED_FLOAT32"))
-        f, ref = ca.external(prefix, str(lib)), leaf._function(len(P))
+        f = build_external(prefix, leaf_source(prefix, leaf, len(P)),
+                           ("-O2", "-DTREESPEC_LEARNED_FLOAT32"))
+        ref = leaf._function(len(P))
         worst = 0.0
         for z in rng.normal(0.0, 0.3, size=(n, leaf.dim)) + np.array([0.4, 0.0, 0.4]):
             for got, want in zip(f(z, P), ref(z, P), strict=True):
@@ -152,8 +142,8 @@ def main() -> None:
         errors = {label: float(np.abs(qdot(exe) - reference).max() /
                                max(1.0, np.abs(reference).max())) for label, exe in exes.items()}
         variants = {f"floor: {PAIRS} libm sin+cos pairs, scalar, -O2":
-                    lambda: run_block(tmp / "floor", args.block)}
-        variants |= {label: (lambda exe=exe: run_block(exe, args.block))
+                    lambda: example_block(tmp / "floor", args.block, Q)}
+        variants |= {label: (lambda exe=exe: example_block(exe, args.block, Q))
                      for label, exe in exes.items()}
         res = alternate_timed(variants, args.rounds)
     lines = ["| build | us per call (median) | ratio to the floor (median of rounds, "

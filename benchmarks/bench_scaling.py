@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -23,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 from _report import write_block
-from _timing import alternate_timed, arguments
+from _timing import alternate_timed, arguments, example_block
 from bench_export import ROOT, export_and_build, obstacle_spec
 
 from treespec.policy import compilable
@@ -52,9 +51,7 @@ def main() -> None:
         rows = [build(k, Path(tmpdir)) for k in counts]
 
         def block(exe):
-            text = subprocess.run([str(exe), "--bench", str(args.block), *Q], check=True,
-                                  capture_output=True, text=True).stdout
-            return float(text.split()[0]) * 1e-9
+            return example_block(exe, args.block, Q)
 
         times = alternate_timed({r["k"]: (lambda e=r["exe"]: block(e)) for r in rows},
                                 args.rounds)
