@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import yaml
-from conftest import ROOT, tree_from_text
+from conftest import PANDA_ROBOT, ROOT, tree_from_text
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_least_squares import random_trees
@@ -72,13 +72,10 @@ def test_each_edge_is_built_once_though_two_blocks_need_it(monkeypatch):
         f"  d{i}: {{parent: shifted, map: {{type: sphere_distance, "
         f"center: [0.5, {0.1 * i - 0.6:.2f}, 0.4], radius: 0.05}}}}\n" for i in range(13))
     leaves = "".join(f"  avoid{i}: {{node: d{i}, type: obstacle}}\n" for i in range(13))
-    text = (ROOT / "examples" / "panda_reach.yaml").read_text()
-    spec = yaml.safe_load(text)
-    robot = yaml.safe_dump({"robot": spec["robot"]})
     tree = tree_from_text(f"""
 treespec: 1
 name: shared_edge
-{robot}nodes:
+{PANDA_ROBOT}nodes:
   hand: {{parent: root, map: {{type: frame_point, frame: panda_hand}}}}
   shifted: {{parent: hand, map: {{type: affine, A: [[1, 0, 0], [0, 1, 0], [0, 0, 1]],
                                   b: [0.0, 0.0, 0.1]}}}}
