@@ -147,7 +147,7 @@ def _kernel(tmp_path, name, ctype, compiler, flags):
     src = (TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", "t")
     lib = _build(tmp_path, name, "#include <math.h>\n" + src +
                  f"void run(const {ctype} *x, {ctype} *s, {ctype} *c, int n)"
-                 " { t_sincos(x, s, c, n); }\n", compiler, flags)
+                 " { t_sincos(x, s, c, n, 1); }\n", compiler, flags)
     run = ctypes.CDLL(str(lib)).run
 
     def sincos(x):
@@ -226,6 +226,79 @@ def test_leaf_c_is_the_same_at_every_flag_set(tmp_path, compiler):
                 for got, want in zip(f(z, P), ref(z, P), strict=True):
                     got, want = np.asarray(got), np.asarray(want)
                     assert np.abs(got - want).max() <= 1e-12 * max(1.0, np.abs(want).max())
+
+
+@pytest.mark.parametrize("compiler", _compilers())
+def test_dots_and_matvec_kernels_against_numpy(tmp_path, compiler):
+    """The written-out dots (rows in blocks, inputs in groups of four: 6 rows x 5 inputs
+    takes two groups, 4 x 2 one block of eight sums) and the metric network's
+    matrix-vector product (8-vector blocks, single vectors, the scalar rest) against
+    numpy at every flag set, with lengths that leave tails."""
+    from treespec.backend.learned_c import dots_source
+
+    src = ("#include <math.h>\n" + (TEMPLATES / "sincos.c.in").read_text()
+           .replace("@PREFIX@", "t") + dots_source("t_dots65", 6, 5, 13) +
+           dots_source("t_dots42", 4, 2, 203) +
+           "void dots65(const double *R, const double *X, double *out) {\n"
+           "  const double *P[5] = {X, X + 13, X + 26, X + 39, X + 52};\n"
+           "  t_dots65(R, P, out);\n}\n"
+           "void dots42(const double *R, const double *X, double *out) {\n"
+           "  const double *P[2] = {X, X + 203};\n  t_dots42(R, P, out);\n}\n"
+           "void matvec(double *y, const double *W, const double *x, int n, int m) {\n"
+           "  treespec_matvec_t(y, W, x, n, m);\n}\n")
+    rng = np.random.default_rng(5)
+    ptr = ctypes.c_void_p
+    for k, flags in enumerate(FLAG_SETS):
+        lib = ctypes.CDLL(str(_build(tmp_path, f"dots{k}", src, compiler, flags)))
+        for fn, rows, nx, n in ((lib.dots65, 6, 5, 13), (lib.dots42, 4, 2, 203)):
+            R, X = rng.normal(size=(rows, n)), rng.normal(size=(nx, n))
+            out = np.zeros(nx * rows)
+            fn(ptr(R.ctypes.data), ptr(X.ctypes.data), ptr(out.ctypes.data))
+            want = (X @ R.T).ravel()  # out[x rows + k] = R[k] . X[x]
+            assert np.abs(out - want).max() <= 1e-13 * np.abs(want).max()
+        for n, m in ((5, 70), (128, 64), (3, 3)):
+            W, x, y0 = rng.normal(size=(n, m)), rng.normal(size=n), rng.normal(size=m)
+            y = y0.copy()
+            lib.matvec(ptr(y.ctypes.data), ptr(W.ctypes.data), ptr(x.ctypes.data),
+                       ctypes.c_int(n), ctypes.c_int(m))
+            want = y0 + W.T @ x
+            assert np.abs(y - want).max() <= 1e-13 * np.abs(want).max()
+
+
+# libm's sin and cos counted: the leaves call them only when an argument may pass the
+# kernel's limit
+COUNTED_LIBM = """#include <math.h>
+int libm_calls;
+static double counted_sin(double x) { ++libm_calls; return sin(x); }
+static double counted_cos(double x) { ++libm_calls; return cos(x); }
+"""
+
+
+@pytest.mark.parametrize("flags", [["-O2"], ["-O2", "-DTREESPEC_SCALAR"]], ids=" ".join)
+def test_libm_only_where_an_argument_may_pass_the_limit(tmp_path, flags):
+    """The chain bounds each layer's |arguments| by the tables' largest |alpha| and |beta|
+    and the state, and the kernel's vector loop has no test of its own: states of a
+    normal size never reach libm, states of 1e6 do (their outputs finite; not compared with
+    MX: through ten layers of exp the chain is chaotic there, each argument's last bit
+    moving the outputs by percents). The fallback's values are the kernel test's."""
+    import casadi as ca
+
+    tree, names, prefixes, source = _leaves_source()
+    lib_path = _build(tmp_path, "counted", COUNTED_LIBM + source, "cc",
+                      [*flags, "-DTREESPEC_LIBM_SIN=counted_sin",
+                       "-DTREESPEC_LIBM_COS=counted_cos"])
+    calls = ctypes.c_int.in_dll(ctypes.CDLL(str(lib_path)), "libm_calls")
+    P = tree.params.defaults
+    rng = np.random.default_rng(6)
+    for name in names:
+        f, dim = ca.external(prefixes[name], str(lib_path)), tree.leaves[name].dim
+        for z in rng.normal(scale=1.5, size=(5, dim)):
+            f(z, P)
+        assert calls.value == 0, name
+        for z in rng.normal(scale=1e6, size=(3, dim)):
+            assert all(np.isfinite(np.asarray(got)).all() for got in f(z, P))
+        assert calls.value > 0, name
+        calls.value = 0
 
 
 def test_fast_math_is_refused(tmp_path):

@@ -59,6 +59,55 @@ def dense_sparsity(rows: int, cols: int) -> list[int]:
     return [rows, cols, *[c * rows for c in range(cols + 1)], *list(range(rows)) * cols]
 
 
+def dots_source(name: str, rows: int, nx: int, n: int) -> str:
+    """C of ``name(R, X, out)``: out[x rows + k] = R[k] . X[x] for the ``rows`` rows of R
+    (rows x n, row-major) and the ``nx`` inputs X[x] of length n, in one pass over R.
+
+    Written out for these sizes, each partial sum (row, input, lane) a variable of its
+    own, so compilers keep them in registers at -O2 (they do not unroll loops over an
+    array of accumulators there): rows in blocks, at most 8 sums at once. The lanes'
+    sums are added pairwise, then the tail, in the same order with and without vectors.
+    """
+    groups = [list(range(x0, min(x0 + 4, nx))) for x0 in range(0, nx, 4)]
+    body = [f"TREESPEC_INLINE void {name}(const treespec_lr *R, const treespec_lr *const *X, "
+            "treespec_lr *out) {\n"]
+    for xs in groups:
+        block = 4 if len(xs) <= 2 else 2
+        for k0 in range(0, rows, block):
+            ks = list(range(k0, min(k0 + block, rows)))
+            pairs = [(k, x) for k in ks for x in xs]
+            acc = {kx: f"a{i}" for i, kx in enumerate(pairs)}
+            body.append(f"  {{ /* rows {ks[0]}..{ks[-1]}, inputs {xs[0]}..{xs[-1]} */\n"
+                        f"    int i = 0;\n    treespec_lr lanes[{len(pairs)}][TREESPEC_LANES];\n"
+                        "#ifdef TREESPEC_VEC\n"
+                        f"    treespec_vr {', '.join(v + ' = {0}' for v in acc.values())};\n"
+                        f"    treespec_vr {', '.join(f'x{x}' for x in xs)}, r;\n"
+                        f"    for (; i + TREESPEC_LANES <= {n}; i += TREESPEC_LANES) {{\n")
+            body += [f"      memcpy(&x{x}, X[{x}] + i, sizeof r);\n" for x in xs]
+            for k in ks:
+                body.append(f"      memcpy(&r, R + {k * n} + i, sizeof r);\n")
+                body += [f"      {acc[k, x]} += r * x{x};\n" for x in xs]
+            body.append("    }\n")
+            body += [f"    memcpy(lanes[{i}], &{acc[kx]}, sizeof r);\n"
+                     for i, kx in enumerate(pairs)]
+            body.append("#else\n    {\n      int l, p;\n"
+                        f"      for (p = 0; p < {len(pairs)}; ++p)\n"
+                        "        for (l = 0; l < TREESPEC_LANES; ++l) lanes[p][l] = 0;\n"
+                        f"      for (; i + TREESPEC_LANES <= {n}; i += TREESPEC_LANES)\n"
+                        "        for (l = 0; l < TREESPEC_LANES; ++l) {\n")
+            body += [f"          lanes[{i}][l] += R[{k * n} + i + l] * X[{x}][i + l];\n"
+                     for i, (k, x) in enumerate(pairs)]
+            body.append("        }\n    }\n#endif\n")
+            body += [f"    out[{x * rows + k}] = treespec_lane_sum(lanes[{i}]);\n"
+                     for i, (k, x) in enumerate(pairs)]
+            body.append(f"    for (; i < {n}; ++i) {{\n")
+            body += [f"      out[{x * rows + k}] += R[{k * n} + i] * X[{x}][i];\n"
+                     for k, x in pairs]
+            body.append("    }\n  }\n")
+    body.append("}\n")
+    return "".join(body)
+
+
 def leaf_source(prefix: str, leaf, n_par: int) -> str:
     """C source of one learned leaf; the entry point is ``prefix`` (CasADi's ABI)."""
     from ..tree.leaves.learned import metric_factor, soft_length, split
@@ -74,6 +123,11 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     real = "treespec_lr"  # double, or float with -DTREESPEC_LEARNED_FLOAT32 (sincos.c.in)
     src.append(c_table(f"{prefix}_alpha", [W[f"chain.{m}.alpha"] for m in range(M)], real))
     src.append(c_table(f"{prefix}_beta", [W[f"chain.{m}.beta"] for m in range(M)], real))
+    # per layer max |beta| and max_i |alpha_ji| for each j: the chain's bound on |arg_i|
+    src.append(c_table(f"{prefix}_amax", [
+        [np.abs(W[f"chain.{m}.beta"]).max(initial=0.0),
+         *np.abs(np.reshape(W[f"chain.{m}.alpha"], (na, D))).max(axis=1, initial=0.0)]
+        for m in range(M)], real))
     # per layer the rows theta_s^T (nb, D) then theta_t^T (nb, D), stored [k][i]
     src.append(c_table(f"{prefix}_th", [np.vstack([W[f"chain.{m}.theta_s"].T,
                                                    W[f"chain.{m}.theta_t"].T])
@@ -108,14 +162,8 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     for i in range(len(hidden)):
         inp = "w" if i == 0 else f"h{i - 1}"
         out_n = sizes[i + 1]
-        four = sizes[i] - sizes[i] % 4  # inputs taken four at a time, then the rest
-        mlp.append(f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = {prefix}_b{i}[r];\n" +
-                   (f"  for (c = 0; c < {four}; c += 4)\n"
-                    f"    treespec_axpy4(h{i}, {prefix}_W{i} + c * {out_n}, {out_n}, {inp} + c, "
-                    f"{out_n});\n" if four else "") +
-                   (f"  for (c = {four}; c < {sizes[i]}; ++c)\n"
-                    f"    treespec_axpy(h{i}, {prefix}_W{i} + c * {out_n}, {inp}[c], {out_n});\n"
-                    if four < sizes[i] else "") +
+        mlp.append(f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = {prefix}_b{i}[r];\n"
+                   f"  treespec_matvec_t(h{i}, {prefix}_W{i}, {inp}, {sizes[i]}, {out_n});\n"
                    f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = h{i}[r] > 0.0 ? h{i}[r] : 0.0;\n")
     last = f"h{len(hidden) - 1}"
     if goal_const:
@@ -153,8 +201,29 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
         "SP_PO": sparsity_text(n, 1), "SP_M": sparsity_text(n, n),
         "SP_PHI": sparsity_text(1, 1),
     }
+    # each layer's rows [theta_s^T; theta_t^T] against cos (and, for the Jacobian, the
+    # na products sin alpha_j)
+    src.append(dots_source(f"{prefix}_dots1", 2 * nb, 1, D) +
+               dots_source(f"{prefix}_dotsj", 2 * nb, 1 + na, D))
     src.append(with_avx2_copy(fill_template("learned_leaf.c.in", values), prefix))
-    return "".join(src)
+    return CONTRACT_BEGIN + "".join(src) + CONTRACT_END
+
+
+# The leaves' code lets the compiler fuse a * b + c into one FMA where the target has one
+# (the AVX2 + FMA copy, -march=native): GCC does not at -std=c99 (ISO C turns
+# -ffp-contract off) unless told so per function; clang does by default. Fused, each
+# product-sum rounds once instead of twice, well inside the 1e-12 the leaves are tested
+# to at every flag set; the kernels' callers are inside the region too, as GCC inlines
+# with the caller's setting.
+CONTRACT_BEGIN = """#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=fast")
+#endif
+"""
+CONTRACT_END = """#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC pop_options
+#endif
+"""
 
 
 def with_avx2_copy(text: str, prefix: str) -> str:
