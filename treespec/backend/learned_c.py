@@ -6,7 +6,7 @@ same leaf, (z, params) -> (p, M, Phi) exactly as :mod:`treespec.tree.leaves.lear
 defines it, as plain C99 loops: the weights are ``static const`` tables, each
 layer's sin and cos come from one vectorisable kernel on the shared argument
 (``templates/sincos.c.in``), and all scratch memory is on the stack (about
-``8 D + 4 n^2`` values). It computes in ``treespec_lr``: double, or float when the
+``(3 + n/2) D + 4 n^2`` values). It computes in ``treespec_lr``: double, or float when the
 file is built with ``-DTREESPEC_LEARNED_FLOAT32`` (docs/deploy.md; inputs and outputs
 stay double). The deployed policy calls it through a stand-in
 (:func:`treespec.backend.codegen.deployed_c`), so its C is text on every machine;
