@@ -53,6 +53,27 @@ def test_windows_are_at_most_a_demonstration_long():
     assert w.target.shape[1] == 5  # the longest demonstration has 5 steps
 
 
+def test_windows_of_a_number_of_steps():
+    """rollout_steps sets H in the demonstrations' own steps, whatever their size: the
+    same windows as the horizon that gives those steps, at most a demonstration long."""
+    data = _data([9, 5], dt=0.1)
+    by_steps, by_time = windows(data, horizon=99.0, steps=4), windows(data, horizon=0.4)
+    for a, b in zip((by_steps.start, by_steps.target, by_steps.dt),
+                    (by_time.start, by_time.target, by_time.dt), strict=True):
+        np.testing.assert_array_equal(a.numpy(), b.numpy())
+    assert windows(_data([9], dt=0.03), horizon=0.4, steps=4).target.shape[1] == 4
+    assert windows(_data([6], dt=0.5), horizon=0.4, steps=50).target.shape[1] == 5
+
+
+def test_rollout_steps_from_the_spec_and_not_with_a_horizon():
+    spec = tree_from_text(SPIRAL.replace("patience: 200}", "patience: 200, rollout_steps: 7}"))
+    assert TrainConfig.from_spec(spec.source.spec).rollout_steps == 7
+    assert TrainConfig.from_spec(spec.source.spec).rollout_horizon == 0.4  # default, unused
+    with pytest.raises(TreespecError, match=r"train.*rollout_horizon and rollout_steps"):
+        tree_from_text(SPIRAL.replace("patience: 200}",
+                                      "patience: 200, rollout_steps: 7, rollout_horizon: 0.4}"))
+
+
 def test_windows_need_times_and_steps():
     data = _data([4], dt=0.1)
     data.t = None

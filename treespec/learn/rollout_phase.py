@@ -4,8 +4,9 @@ The epochs fit the policy's velocity state by state (eq. 12); a small velocity
 error that is consistent along a demonstration adds up over a rollout, so the
 rollouts drift off the shape and arrive late. This phase starts Euler rollouts of
 the whole policy from demonstration states, every half window, each for a
-window of ``rollout_horizon`` seconds at the demonstration's own time steps (a
-window that runs past the demonstration's end is held at its last state), and
+window of ``rollout_horizon`` seconds (or ``rollout_steps`` steps) at the
+demonstration's own time steps (a window that runs past the demonstration's end is
+held at its last state), and
 minimises the mean squared distance to the demonstration at the same times. It
 keeps the weights with the lowest window loss seen.
 
@@ -84,22 +85,23 @@ def check_tree(tree, data: TrainingData, names: list[str]) -> dict[str, AffineNo
     return out
 
 
-def windows(data: TrainingData, horizon: float) -> Windows:
+def windows(data: TrainingData, horizon: float, steps: int | None = None) -> Windows:
     """The rollout windows of ``data`` (states in demonstration order, with times): one
-    every half window in each demonstration; H steps = ``horizon`` over the median time
-    step, at most the longest demonstration's length."""
+    every half window in each demonstration; H = ``steps`` time steps, or (None)
+    ``horizon`` over the median time step, at most the longest demonstration's length."""
     if data.t is None:
         raise TreespecError("train.rollout_iterations: the training data has no times")
     q = data.q.detach().cpu().numpy()
     t, index = np.asarray(data.t, float), np.asarray(data.demo_index)
     demos = [np.nonzero(index == i)[0] for i in dict.fromkeys(index.tolist())]
-    steps = np.concatenate([np.diff(t[rows]) for rows in demos if len(rows) > 1]) \
+    sizes = np.concatenate([np.diff(t[rows]) for rows in demos if len(rows) > 1]) \
         if demos else np.zeros(0)
-    steps = steps[steps > 0]
-    if len(steps) == 0:
+    sizes = sizes[sizes > 0]
+    if len(sizes) == 0:
         raise TreespecError("train.rollout_iterations: the demonstrations have no time steps")
     longest = max(len(rows) for rows in demos)
-    H = int(min(max(1, round(horizon / float(np.median(steps)))), max(1, longest - 1)))
+    H = steps if steps is not None else max(1, round(horizon / float(np.median(sizes))))
+    H = int(min(H, max(1, longest - 1)))
     stride = max(1, H // 2)
     starts, targets, dts = [], [], []
     for rows in demos:

@@ -63,6 +63,7 @@ class TrainConfig:
     seed: int = _spec("seed")
     rollout_iterations: int = _spec("rollout_iterations")
     rollout_horizon: float = _spec("rollout_horizon")
+    rollout_steps: int | None = _spec("rollout_steps")
     rollout_lr: float = _spec("rollout_lr")
     device: str = "cpu"
     lam: dict[str, float] = _spec(SPEC_NAMES["lam"])  # lambda_k by task node
@@ -80,7 +81,8 @@ class TrainConfig:
         fields = {k: v for k, v in overrides.items()
                   if v is not None and k in TrainSpec.model_fields}
         try:
-            t = TrainSpec.model_validate({**spec.train.model_dump(), **fields})
+            t = TrainSpec.model_validate({**spec.train.model_dump(exclude_unset=True),
+                                          **fields})
         except ValidationError as exc:
             raise TreespecError("; ".join(f"--{str(e['loc'][0]).replace('_', '-')}: {e['msg']}"
                                           for e in exc.errors(include_url=False))) from None
@@ -406,7 +408,7 @@ def _rollout_setup(config, tree, data, names):
     if config.mode != "end_to_end" or config.rollout_iterations == 0:
         return None
     return rollout_phase.check_tree(tree, data, names), \
-        rollout_phase.windows(data, config.rollout_horizon)
+        rollout_phase.windows(data, config.rollout_horizon, config.rollout_steps)
 
 
 def _rollout_phase(config, tree, data, rollout, best_state: Weights, state: _State,

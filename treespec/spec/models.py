@@ -408,6 +408,10 @@ class TrainSpec(Model):
         "leaves are all learned, on nodes that are affine in the joints; 0: none")
     rollout_horizon: Positive = Field(0.4, description="s, the length of a rollout window "
                                       "(at most a demonstration's duration)")
+    rollout_steps: Annotated[int, Field(ge=1, le=100000)] | None = Field(
+        None, description="the length of a rollout window in time steps of the "
+        "demonstrations instead of rollout_horizon's seconds (the phase's cost grows with "
+        "the steps; at most a demonstration's length)")
     rollout_lr: Positive = Field(1.0e-3, description="Adam's learning rate in the rollout "
                                  "phase")
     trim: Annotated[float, Field(ge=0, lt=1)] = Field(
@@ -419,6 +423,13 @@ class TrainSpec(Model):
         description="Savitzky-Golay polynomial order")
     hidden: list[Annotated[int, Field(ge=1)]] = Field(default_factory=lambda: [256, 256],
                                                       description="joint_space MLP layers")
+
+    @model_validator(mode="after")
+    def _one_window_length(self):
+        if self.rollout_steps is not None and "rollout_horizon" in self.model_fields_set:
+            raise ValueError("rollout_horizon and rollout_steps both give the rollout "
+                             "window's length: keep one")
+        return self
 
 
 # -------------------------------------------------------------------- scene
