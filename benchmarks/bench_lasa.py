@@ -348,7 +348,9 @@ def _rollout_text(steps: int | None = None) -> str:
     steps = t.rollout_iterations if steps is None else steps
     if not steps:
         return "(no rollout phase)"
-    return (f"then {steps} rollout-matching steps (windows of {t.rollout_horizon} s, Adam "
+    length = (f"{t.rollout_steps} time steps" if t.rollout_steps is not None
+              else f"{t.rollout_horizon} s")
+    return (f"then {steps} rollout-matching steps (windows of {length}, Adam "
             f"at {t.rollout_lr}; docs/learning.md#rollout-matching)")
 
 

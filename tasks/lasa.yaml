@@ -11,10 +11,13 @@
 # and coming back late (docs/learning.md#metric-form).
 # Training: small batches (the number of Adam steps matters more than their size here),
 # the learning rate decaying from 5e-3 to 1e-5 over 150 epochs, and torch.compile
-# (about 3x faster epochs on CPU; see docs/results-lasa.md); then 60 steps of rollout
-# matching on windows of 0.8 s, which take the rollouts closer to the shapes than more
-# epochs do (docs/learning.md#rollout-matching; 0.8 s rather than 0.4 s: closer on the
-# shapes measured with both, at the same cost per step).
+# (about 3x faster epochs on CPU; see docs/results-lasa.md); then 80 steps of rollout
+# matching on windows of 40 time steps of the data, which take the rollouts closer to the
+# shapes than more epochs do (docs/learning.md#rollout-matching). Windows in steps, not
+# seconds: LASA's shapes are recorded at three rates (0.01-0.03 s a step in the reference
+# protocol), and with windows of 0.4 s or 0.8 s 40 steps was the better length at each
+# rate; a window's cost grows with its steps, so every shape now trains in about the same
+# time.
 treespec: 1
 name: lasa
 robot: {dof: 2}
@@ -31,6 +34,6 @@ train:
   validation: 0.1
   patience: 100
   compile: true
-  rollout_iterations: 60
-  rollout_horizon: 0.8
+  rollout_iterations: 80
+  rollout_steps: 40
   rollout_lr: 1.0e-3
