@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 import torch
 from _report import write_block
+from _timing import alternate_timed, example_block, program_seconds
+from bench_learned_c import FLOOR, Q, build
 
 import treespec
 from treespec.apps.rollout import rollout
@@ -112,43 +114,24 @@ def epoch_seconds(modules, data, eps, batch=256, repeats=3) -> float:
     return best
 
 
-def c_per_call(policy, out: Path, flags: str) -> float:
+def c_builds(policy, tmp: Path, pairs: int) -> dict:
+    """The exported C at -O2 and -O3 -march=native and the sin/cos floor (``pairs``
+    scalar libm pairs at -O2, and with -O3 -march=native -ffast-math, which lets gcc
+    call libmvec's vector sin/cos), each a callable timing one block of 300 calls for
+    :func:`_timing.alternate_timed` (bench_learned_c's example build and floor program)."""
+    out = tmp / "export"
     policy.export_c(out, build=False)
-    exe = out / "ex"
-    subprocess.run(f"cc -std=c99 {flags} -o {exe} {out}/example_main.c {out}/{policy.name}.c -lm",
-                   shell=True, check=True)
-    args = "0.1 -0.3 0.2 -2.0 0.1 1.9 0.7"
-    runs = [float(subprocess.run(f"{exe} --bench 2000 {args}", shell=True, capture_output=True,
-                                 text=True).stdout.split()[0]) for _ in range(3)]
-    return float(np.median(runs)) / 1e3
-
-
-FLOOR = r"""
-#define _POSIX_C_SOURCE 199309L
-#include <math.h>
-#include <stdio.h>
-#include <time.h>
-int main(int argc, char **argv) {
-  static double x[%(n)d], s[%(n)d], c[%(n)d];
-  double sink = 0.0, t0, t1; struct timespec ts; int i, r;
-  (void) argv;
-  for (i = 0; i < %(n)d; ++i) x[i] = 0.37 * i + argc;
-  clock_gettime(CLOCK_MONOTONIC, &ts); t0 = ts.tv_sec * 1e9 + ts.tv_nsec;
-  for (r = 0; r < 2000; ++r) { for (i = 0; i < %(n)d; ++i) { c[i] = cos(x[i]); s[i] = sin(x[i]); }
-    sink += c[r %% %(n)d] + s[r %% %(n)d]; x[r %% %(n)d] += 1e-9; }
-  clock_gettime(CLOCK_MONOTONIC, &ts); t1 = ts.tv_sec * 1e9 + ts.tv_nsec;
-  printf("%%.1f %%g\n", (t1 - t0) / 2000.0, sink);
-  return 0;
-}
-"""
-
-
-def floor_us(n: int, flags: str, tmp: Path) -> float:
-    src = tmp / "floor.c"
-    src.write_text(FLOOR % {"n": n})
-    subprocess.run(f"cc -std=c99 {flags} -o {tmp}/floor {src} -lm", shell=True, check=True)
-    return float(subprocess.run([str(tmp / "floor")], capture_output=True,
-                                text=True).stdout.split()[0]) / 1e3
+    (tmp / "floor.c").write_text(FLOOR % {"n": pairs})
+    variants = {}
+    for label, flags in (("C -O2", "-O2"), ("C -O3 -march=native", "-O3 -march=native")):
+        exe = build(tmp, out, policy.name, label, "cc", flags)
+        variants[label] = lambda exe=exe: example_block(exe, 300, Q)
+    for label, flags in (("floor -O2", "-O2"),
+                         ("floor -O3 -march=native -ffast-math", "-O3 -march=native -ffast-math")):
+        exe = tmp / ("floor" + str(len(variants)))
+        subprocess.run(f"cc -std=c99 {flags} -o {exe} {tmp}/floor.c -lm", shell=True, check=True)
+        variants[label] = lambda exe=exe: program_seconds([str(exe), "x", "300"])
+    return variants
 
 
 def main() -> None:
@@ -213,13 +196,14 @@ def main() -> None:
         for _ in range(200):
             vm(q, P)
         t_vm = (time.perf_counter() - t0) / 200 * 1e6
-        t_c2 = c_per_call(policy, tmp / "c2", "-O2")
-        t_c3 = c_per_call(policy, tmp / "c3", "-O3 -march=native")
-        # 3 leaves x 10 layers x 200 features sin+cos, plus the parameter goal's chain (cos)
+        # 3 leaves x 10 layers x 200 features sin+cos (the parameter goal's chain is cached);
+        # the builds and floors alternate in blocks of 300 calls, 11 rounds
         pairs = 3 * 10 * 200
-        f2, f3 = floor_us(pairs, "-O2", tmp), floor_us(pairs, "-O3 -march=native -ffast-math", tmp)
-        print(f"\ntrained policy per call (3 learned leaves, {pairs} sin+cos pairs + 2000 cos for "
-              "the parameter goal):")
+        c = {k: 1e6 * r["s"] for k, r in alternate_timed(c_builds(policy, tmp, pairs),
+                                                         11).items()}
+        t_c2, t_c3 = c["C -O2"], c["C -O3 -march=native"]
+        f2, f3 = c["floor -O2"], c["floor -O3 -march=native -ffast-math"]
+        print(f"\ntrained policy per call (3 learned leaves, {pairs} sin+cos pairs):")
         print(f"  Python, C fast path:           {t_py:8.1f} us")
         print(f"  CasADi virtual machine (MX):   {t_vm:8.1f} us")
         print(f"  exported C, -O2:               {t_c2:8.1f} us   floor ({pairs} sin+cos) "
