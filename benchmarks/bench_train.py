@@ -116,8 +116,7 @@ def epoch_seconds(modules, data, eps, batch=256, repeats=3) -> float:
 
 def c_builds(policy, tmp: Path, pairs: int) -> dict:
     """The exported C at -O2 and -O3 -march=native and the sin/cos floor (``pairs``
-    scalar libm pairs at -O2, and with -O3 -march=native -ffast-math, which lets gcc
-    call libmvec's vector sin/cos), each a callable timing one block of 300 calls for
+    scalar libm pairs at -O2), each a callable timing one block of 300 calls for
     :func:`_timing.alternate_timed` (bench_learned_c's example build and floor program)."""
     out = tmp / "export"
     policy.export_c(out, build=False)
@@ -126,11 +125,9 @@ def c_builds(policy, tmp: Path, pairs: int) -> dict:
     for label, flags in (("C -O2", "-O2"), ("C -O3 -march=native", "-O3 -march=native")):
         exe = build(tmp, out, policy.name, label, "cc", flags)
         variants[label] = lambda exe=exe: example_block(exe, 300, Q)
-    for label, flags in (("floor -O2", "-O2"),
-                         ("floor -O3 -march=native -ffast-math", "-O3 -march=native -ffast-math")):
-        exe = tmp / ("floor" + str(len(variants)))
-        subprocess.run(f"cc -std=c99 {flags} -o {exe} {tmp}/floor.c -lm", shell=True, check=True)
-        variants[label] = lambda exe=exe: program_seconds([str(exe), "x", "300"])
+    exe = tmp / "floor"
+    subprocess.run(f"cc -std=c99 -O2 -o {exe} {tmp}/floor.c -lm", shell=True, check=True)
+    variants["floor -O2"] = lambda: program_seconds([str(exe), "x", "300"])
     return variants
 
 
@@ -201,15 +198,14 @@ def main() -> None:
         pairs = 3 * 10 * 200
         c = {k: 1e6 * r["s"] for k, r in alternate_timed(c_builds(policy, tmp, pairs),
                                                          11).items()}
-        t_c2, t_c3 = c["C -O2"], c["C -O3 -march=native"]
-        f2, f3 = c["floor -O2"], c["floor -O3 -march=native -ffast-math"]
+        t_c2, t_c3, f2 = c["C -O2"], c["C -O3 -march=native"], c["floor -O2"]
         print(f"\ntrained policy per call (3 learned leaves, {pairs} sin+cos pairs):")
         print(f"  Python, C fast path:           {t_py:8.1f} us")
         print(f"  CasADi virtual machine (MX):   {t_vm:8.1f} us")
         print(f"  exported C, -O2:               {t_c2:8.1f} us   floor ({pairs} sin+cos) "
               f"{f2:.1f} us, ratio {t_c2 / f2:.2f}")
-        print(f"  exported C, -O3 -march=native: {t_c3:8.1f} us   floor (libm, vectorised) "
-              f"{f3:.1f} us, ratio {t_c3 / f3:.2f}")
+        print(f"  exported C, -O3 -march=native: {t_c3:8.1f} us   ratio to the floor "
+              f"{t_c3 / f2:.2f}")
         lines = [f"`python benchmarks/bench_train.py{' --quick' if quick else ''}` on "
                  f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__} "
                  f"({torch.get_num_threads()} threads), {time.strftime('%Y-%m-%d %H:%M')}, load "
