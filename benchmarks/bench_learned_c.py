@@ -95,6 +95,14 @@ def build(tmp: Path, out: Path, name: str, label: str, compiler: str, flags: str
     return exe
 
 
+def build_floor(tmp: Path, pairs: int) -> Path:
+    """The floor program (``pairs`` scalar libm sin+cos pairs a call) built at -O2; it
+    takes a block's length as an exported example's ``--bench N`` does."""
+    (tmp / "floor.c").write_text(FLOOR % {"n": pairs})
+    subprocess.run(f"cc -std=c99 -O2 -o {tmp}/floor {tmp}/floor.c -lm", shell=True, check=True)
+    return tmp / "floor"
+
+
 def qdot(exe: Path) -> np.ndarray:
     text = subprocess.run([str(exe), *map(str, Q)], capture_output=True, text=True,
                           check=True).stdout
@@ -135,14 +143,12 @@ def main() -> None:
         tmp = Path(tmpdir)
         out = tmp / "export"
         pol.export_c(out, build=False)
-        (tmp / "floor.c").write_text(FLOOR % {"n": PAIRS})
-        subprocess.run(f"cc -std=c99 -O2 -o {tmp}/floor {tmp}/floor.c -lm", shell=True,
-                       check=True)
+        floor = build_floor(tmp, PAIRS)
         exes = {label: build(tmp, out, pol.name, label, cc, flags) for label, cc, flags in builds}
         errors = {label: float(np.abs(qdot(exe) - reference).max() /
                                max(1.0, np.abs(reference).max())) for label, exe in exes.items()}
         variants = {f"floor: {PAIRS} libm sin+cos pairs, scalar, -O2":
-                    lambda: example_block(tmp / "floor", args.block, Q)}
+                    lambda: example_block(floor, args.block, Q)}
         variants |= {label: (lambda exe=exe: example_block(exe, args.block, Q))
                      for label, exe in exes.items()}
         res = alternate_timed(variants, args.rounds)

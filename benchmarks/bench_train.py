@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import os
 import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -27,8 +26,8 @@ from pathlib import Path
 import numpy as np
 import torch
 from _report import write_block
-from _timing import alternate_timed, example_block, program_seconds
-from bench_learned_c import FLOOR, Q, build
+from _timing import alternate_timed, example_block
+from bench_learned_c import Q, build, build_floor
 
 import treespec
 from treespec.apps.rollout import rollout
@@ -120,14 +119,12 @@ def c_builds(policy, tmp: Path, pairs: int) -> dict:
     :func:`_timing.alternate_timed` (bench_learned_c's example build and floor program)."""
     out = tmp / "export"
     policy.export_c(out, build=False)
-    (tmp / "floor.c").write_text(FLOOR % {"n": pairs})
     variants = {}
     for label, flags in (("C -O2", "-O2"), ("C -O3 -march=native", "-O3 -march=native")):
         exe = build(tmp, out, policy.name, label, "cc", flags)
         variants[label] = lambda exe=exe: example_block(exe, 300, Q)
-    exe = tmp / "floor"
-    subprocess.run(f"cc -std=c99 -O2 -o {exe} {tmp}/floor.c -lm", shell=True, check=True)
-    variants["floor -O2"] = lambda: program_seconds([str(exe), "x", "300"])
+    floor = build_floor(tmp, pairs)
+    variants["floor -O2"] = lambda: example_block(floor, 300, Q)
     return variants
 
 
