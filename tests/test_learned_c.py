@@ -142,10 +142,14 @@ def _build(tmp_path, name, source, compiler, flags):
     return lib
 
 
+def _kernels_text() -> str:
+    """The kernels' C (sincos.c.in, prefix ``t``) after ``#include <math.h>``."""
+    return "#include <math.h>\n" + (TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", "t")
+
+
 def _kernel(tmp_path, name, ctype, compiler, flags):
     """The sin/cos kernel built alone: a function x -> (sin x, cos x) on ``ctype`` arrays."""
-    src = (TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", "t")
-    lib = _build(tmp_path, name, "#include <math.h>\n" + src +
+    lib = _build(tmp_path, name, _kernels_text() +
                  f"void run(const {ctype} *x, {ctype} *s, {ctype} *c, int n)"
                  " { t_sincos(x, s, c, n, 1); }\n", compiler, flags)
     run = ctypes.CDLL(str(lib)).run
@@ -236,8 +240,7 @@ def test_dots_and_matvec_kernels_against_numpy(tmp_path, compiler):
     numpy at every flag set, with lengths that leave tails."""
     from treespec.backend.learned_c import dots_source
 
-    src = ("#include <math.h>\n" + (TEMPLATES / "sincos.c.in").read_text()
-           .replace("@PREFIX@", "t") + dots_source("t_dots65", 6, 5, 13) +
+    src = (_kernels_text() + dots_source("t_dots65", 6, 5, 13) +
            dots_source("t_dots42", 4, 2, 203) +
            "void dots65(const double *R, const double *X, double *out) {\n"
            "  const double *P[5] = {X, X + 13, X + 26, X + 39, X + 52};\n"
@@ -302,7 +305,7 @@ def test_libm_only_where_an_argument_may_pass_the_limit(tmp_path, flags):
 
 
 def test_fast_math_is_refused(tmp_path):
-    src = "#include <math.h>\n" + (TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", "t")
+    src = _kernels_text()
     (tmp_path / "k.c").write_text(src)
     proc = subprocess.run(["cc", "-O2", "-ffast-math", "-c", "-o", str(tmp_path / "k.o"),
                            str(tmp_path / "k.c")], capture_output=True, text=True)
