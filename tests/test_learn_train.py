@@ -121,6 +121,21 @@ def test_gradient_clipping_limits_the_steps(tmp_path):
     assert held.best_validation > 0.99 * held.initial_loss
 
 
+def test_no_validation_split_selects_by_the_training_loss(tmp_path):
+    """validation 0: every state trains, the validation column is the epoch's training
+    loss (no second pass) and the best epoch is the one where it is lowest."""
+    tree = tree_from_text(SPIRAL)
+    path, _ = spiral_demos(tmp_path / "demos.npz")
+    result = train(tree, path, tmp_path / "out", quiet(epochs=4, lr=5e-3, batch_size=64,
+                                                       validation=0.0))
+    assert [h[1] for h in result.history] == [h[2] for h in result.history]
+    train_losses = [h[1] for h in result.history]
+    assert result.best_epoch == 1 + int(np.argmin(train_losses))
+    split = train(tree, path, tmp_path / "split", quiet(epochs=1, batch_size=64))
+    assert result.states == split.states  # the same data; only the split differs
+    assert split.history[0][1] != split.history[0][2]
+
+
 def test_epoch_order_tops_up_the_last_batch_when_compiled():
     from treespec.learn.train import _epoch_order
 

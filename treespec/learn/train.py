@@ -373,10 +373,12 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     training = _objective(config, tree, modules, mlp)
     step_objective = _compiled(training) if config.compile else training
     objective = _objective(config, tree, modules, mlp, penalty=False)  # validation
-    val_data = data.subset(torch.as_tensor(val_idx if len(val_idx) else train_idx))
+    # without held-out states the best epoch is the one of the lowest training loss (the
+    # mean over its batches, already computed; not a second pass over every state)
+    val_data = data.subset(torch.as_tensor(val_idx)) if len(val_idx) else None
     rollout = _rollout_setup(config, tree, data, names)
     with torch.no_grad():
-        initial = float(objective(val_data))
+        initial = float(objective(data if val_data is None else val_data))
     if best_state is None:
         best_state = _weights_file(tree, config, modules, mlp, state)
     _write_run(out, state, config, "running")
@@ -463,8 +465,11 @@ def _epochs(config, data, val_data, train_idx, rng, opt, schedule, objective, st
                 total += float(loss.detach()) * len(batch)
             if schedule is not None:
                 schedule.step()
-            with torch.no_grad():
-                val = float(objective(val_data))
+            if val_data is None:  # no states held out: the epoch's own training loss
+                val = total / len(order)
+            else:
+                with torch.no_grad():
+                    val = float(objective(val_data))
             state.history.append((epoch, total / len(order), val))
             state.lrs.append(lr)
             state.epoch = epoch

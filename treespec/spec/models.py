@@ -397,7 +397,8 @@ class TrainSpec(Model):
                           "faster epochs on CPU for a one-time compile (a minute the first "
                           "time, seconds from torch's cache); needs a C++ compiler")
     validation: Annotated[float, Field(ge=0, lt=1)] = Field(0.1,
-        description="fraction of the states held out for the validation loss")
+        description="fraction of the states held out for the validation loss; 0: every "
+                    "state trains and the best epoch is the one of the lowest training loss")
     patience: Annotated[int, Field(ge=1)] = Field(50,
         description="stop after this many epochs without a better validation loss")
     seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the split and the batches")
