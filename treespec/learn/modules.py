@@ -68,7 +68,11 @@ class CouplingChain(nn.Module):
         alpha, beta = self._w(m, "alpha"), self._w(m, "beta")
         ts, tt = self._w(m, "theta_s"), self._w(m, "theta_t")
         scale = math.sqrt(2.0 / self.D)
-        arg = ya @ alpha + beta  # (B, D)
+        # the features' argument as a broadcast sum over the layer's few inputs: with
+        # torch.compile it fuses with the sin/cos below instead of calling a matrix product
+        # (steps 0.92-0.95x on a LASA shape and on the Panda tree; the sums over the
+        # features stay matrix products, which were faster on the Panda tree)
+        arg = (ya[:, :, None] * alpha[None]).sum(1) + beta  # (B, D)
         feat = scale * torch.cos(arg)
         s, t = feat @ ts, feat @ tt
         es = torch.exp(s)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import TreespecError
-from ._torch import torch
+from ._torch import fused_adam, torch
 from .data import TrainingData
 from .objectives import policy_velocity
 
@@ -165,7 +165,7 @@ def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
     # so that torch.compile traces one graph instead of two (the state's gradient is
     # the input gradient the backward pass computes for the later steps anyway)
     train_windows = Windows(w.start.clone().requires_grad_(True), w.target, w.dt, w.weight)
-    opt = torch.optim.Adam(params, lr=lr)
+    opt = fused_adam(params, lr=lr)
     history: list[tuple[int, float]] = []
     best, best_loss = None, float("inf")
     for i in range(iterations + 1):

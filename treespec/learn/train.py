@@ -25,7 +25,7 @@ from ..errors import TreespecError
 from ..spec.models import TrainSpec
 from ..tree.weights import Weights, load_weights, save_weights, weights_key
 from . import rollout_phase
-from ._torch import torch
+from ._torch import fused_adam, torch
 from .data import TrainingData, build_training_data
 from .demos import load_spec_demos
 from .joint_space import build_mlp, mlp_weights
@@ -362,7 +362,7 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
         _load_mlp(mlp, current)
     params = [p for m in (*modules.values(), *([mlp] if mlp else [])) for p in m.parameters()
               if p.requires_grad]
-    opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
+    opt = fused_adam(params, lr=config.lr, weight_decay=config.weight_decay)
     schedule = _schedule(opt, config)
     if adam:
         _restore_adam(opt, adam)
