@@ -14,7 +14,6 @@ __all__ = ["fused_adam", "nn", "torch"]
 
 
 def fused_adam(params, **options):
-    """torch's Adam in its fused form (one kernel for all the parameters instead of a few
-    per tensor): about 0.88x the time of a LASA training step on CPU, where the default
-    (foreach) form took an eighth of the step."""
+    """torch's Adam in its fused form: one kernel for all the parameters instead of a few
+    per tensor (the default form took about an eighth of a LASA training step on CPU)."""
     return torch.optim.Adam(params, fused=True, **options)
