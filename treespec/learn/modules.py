@@ -68,11 +68,13 @@ class CouplingChain(nn.Module):
         alpha, beta = self._w(m, "alpha"), self._w(m, "beta")
         ts, tt = self._w(m, "theta_s"), self._w(m, "theta_t")
         scale = math.sqrt(2.0 / self.D)
-        # the features' argument as a broadcast sum over the layer's few inputs: with
-        # torch.compile it fuses with the sin/cos below instead of calling a matrix product
-        # (steps 0.92-0.95x on a LASA shape and on the Panda tree; the sums over the
-        # features stay matrix products, which were faster on the Panda tree)
-        arg = (ya[:, :, None] * alpha[None]).sum(1) + beta  # (B, D)
+        # compiled, the features' argument as a broadcast sum over the layer's few inputs,
+        # which torch.compile fuses with the sin/cos below instead of calling a matrix
+        # product (steps 0.92-0.95x on a LASA shape and on the Panda tree); eager, the
+        # matrix product (the sum was 1.02-1.05x there); the sums over the features stay
+        # matrix products, which were faster compiled on the Panda tree
+        arg = (ya[:, :, None] * alpha[None]).sum(1) + beta \
+            if torch.compiler.is_compiling() else torch.addmm(beta, ya, alpha)  # (B, D)
         feat = scale * torch.cos(arg)
         s, t = feat @ ts, feat @ tt
         es = torch.exp(s)
