@@ -62,7 +62,8 @@ def test_analytic_jacobian_equals_autograd(n):
     _, J = chain_t(z)
     for b in range(8):
         J_ad = torch.autograd.functional.jacobian(lambda x: chain_t(x[None], False)[0][0], z[b])
-        assert (J[b] - J_ad).abs().max() <= 1e-12
+        # relative to the entries' size (up to about 100 at n = 6): rounding, not error
+        assert (J[b] - J_ad).abs().max() <= 1e-12 * max(1.0, float(J_ad.abs().max()))
 
 
 @pytest.mark.parametrize("form", ["cholesky", "goal_isotropic"])
