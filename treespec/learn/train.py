@@ -465,15 +465,16 @@ def _epochs(config, data, val_data, train_idx, rng, opt, schedule, objective, st
                 total += float(loss.detach()) * len(batch)
             if schedule is not None:
                 schedule.step()
+            train_loss = total / len(order)
             if val_data is None:  # no states held out: the epoch's own training loss
-                val = total / len(order)
+                val = train_loss
             else:
                 with torch.no_grad():
                     val = float(objective(val_data))
-            state.history.append((epoch, total / len(order), val))
+            state.history.append((epoch, train_loss, val))
             state.lrs.append(lr)
             state.epoch = epoch
-            bar.update(task, advance=1, loss=state.history[-1][1], val=val)
+            bar.update(task, advance=1, loss=train_loss, val=val)
             if val < state.best:
                 state.best, state.best_epoch = val, epoch
                 best_state = _weights_file(tree, config, modules, mlp, state)
