@@ -128,9 +128,11 @@ def _compilers():
 
 
 # the flag sets a user may build with: the vector kernels (with AVX2 dispatch at -O2 on
-# x86-64 Linux), the same without dispatch, the plain C loops, and the host's own SIMD
+# x86-64 Linux), the same without dispatch, the plain C loops, the host's own SIMD (64-byte
+# vectors where it has AVX-512), and the other vector widths chosen whatever the host has
 FLAG_SETS = [["-O0"], ["-O2"], ["-O2", "-DTREESPEC_NO_DISPATCH"], ["-O2", "-DTREESPEC_SCALAR"],
-             ["-O3", "-march=native"]]
+             ["-O3", "-march=native"], ["-O2", "-DTREESPEC_VEC_BYTES=16"],
+             ["-O2", "-DTREESPEC_VEC_BYTES=64"]]
 
 
 def _build(tmp_path, name, source, compiler, flags):
