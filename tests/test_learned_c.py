@@ -238,8 +238,9 @@ def test_leaf_c_is_the_same_at_every_flag_set(tmp_path, compiler):
 def test_dots_and_matvec_kernels_against_numpy(tmp_path, compiler):
     """The written-out dots (rows in blocks, inputs in groups of four: 6 rows x 5 inputs
     takes two groups, 4 x 2 one block of eight sums) and the metric network's
-    matrix-vector product (8-vector blocks, single vectors, the scalar rest) against
-    numpy at every flag set, with lengths that leave tails."""
+    matrix-vector product (8-vector blocks, single vectors, the scalar rest; the inputs
+    that are 0 skipped, as a ReLU layer's are) against numpy at every flag set, with
+    lengths that leave tails."""
     from treespec.backend.learned_c import dots_source
 
     src = (_kernels_text() + dots_source("t_dots65", 6, 5, 13) +
@@ -250,7 +251,7 @@ def test_dots_and_matvec_kernels_against_numpy(tmp_path, compiler):
            "void dots42(const double *R, const double *X, double *out) {\n"
            "  const double *P[2] = {X, X + 203};\n  t_dots42(R, P, out);\n}\n"
            "void matvec(double *y, const double *W, const double *x, int n, int m) {\n"
-           "  treespec_matvec_t(y, W, x, n, m);\n}\n")
+           "  int nz[128];\n  treespec_matvec_t(y, W, x, n, m, nz);\n}\n")
     rng = np.random.default_rng(5)
     ptr = ctypes.c_void_p
     for k, flags in enumerate(FLAG_SETS):
@@ -261,8 +262,9 @@ def test_dots_and_matvec_kernels_against_numpy(tmp_path, compiler):
             fn(ptr(R.ctypes.data), ptr(X.ctypes.data), ptr(out.ctypes.data))
             want = (X @ R.T).ravel()  # out[x rows + k] = R[k] . X[x]
             assert np.abs(out - want).max() <= 1e-13 * np.abs(want).max()
-        for n, m in ((5, 70), (128, 64), (3, 3)):
+        for n, m, zeros in ((5, 70, 0), (128, 64, 0), (128, 64, 70), (3, 3, 3), (7, 36, 6)):
             W, x, y0 = rng.normal(size=(n, m)), rng.normal(size=n), rng.normal(size=m)
+            x[rng.permutation(n)[:zeros]] = 0.0
             y = y0.copy()
             lib.matvec(ptr(y.ctypes.data), ptr(W.ctypes.data), ptr(x.ctypes.data),
                        ctypes.c_int(n), ctypes.c_int(m))

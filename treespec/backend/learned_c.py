@@ -163,7 +163,7 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
         inp = "w" if i == 0 else f"h{i - 1}"
         out_n = sizes[i + 1]
         mlp.append(f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = {prefix}_b{i}[r];\n"
-                   f"  treespec_matvec_t(h{i}, {prefix}_W{i}, {inp}, {sizes[i]}, {out_n});\n"
+                   f"  treespec_matvec_t(h{i}, {prefix}_W{i}, {inp}, {sizes[i]}, {out_n}, nz);\n"
                    f"  for (r = 0; r < {out_n}; ++r) h{i}[r] = h{i}[r] > 0.0 ? h{i}[r] : 0.0;\n")
     last = f"h{len(hidden) - 1}"
     if goal_const:
@@ -188,7 +188,8 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     values = {
         "P": prefix, "N": str(n), "D": str(D), "M": str(M), "NA": str(na), "NB": str(nb),
         "SCALE": repr(float(np.sqrt(2.0 / D))), "EPS": repr(float(spec.metric_eps)),
-        "HIDDEN_DECL": " ".join(f"treespec_lr h{i}[{h}];" for i, h in enumerate(hidden)),
+        "HIDDEN_DECL": " ".join(f"treespec_lr h{i}[{h}];" for i, h in enumerate(hidden)) +
+        f" int nz[{max(sizes[:-1])}];",
         "MLP": "".join(mlp), "LAST": last, "HLAST": str(hidden[-1]), "GOAL": goal,
         "POTENTIAL": potential, "METRIC": metric,
         "METRIC_FORM": "a I + B B^T, B = L - L(w*), a = |L(w*)|^2 / n" if isotropic
