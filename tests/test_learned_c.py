@@ -237,26 +237,30 @@ def test_leaf_c_is_the_same_at_every_flag_set(tmp_path, compiler):
 @pytest.mark.parametrize("compiler", _compilers())
 def test_dots_and_matvec_kernels_against_numpy(tmp_path, compiler):
     """The written-out dots (rows in blocks, inputs in groups of four: 6 rows x 5 inputs
-    takes two groups, 4 x 2 one block of eight sums) and the metric network's
+    takes two groups, 4 x 2 one block of eight sums, 3 x 1 an odd number of sums for the
+    pairwise lane sums) and the metric network's
     matrix-vector product (8-vector blocks, single vectors, the scalar rest; the inputs
     that are 0 skipped, as a ReLU layer's are) against numpy at every flag set, with
     lengths that leave tails."""
     from treespec.backend.learned_c import dots_source
 
     src = (_kernels_text() + dots_source("t_dots65", 6, 5, 13) +
-           dots_source("t_dots42", 4, 2, 203) +
+           dots_source("t_dots42", 4, 2, 203) + dots_source("t_dots31", 3, 1, 29) +
            "void dots65(const double *R, const double *X, double *out) {\n"
            "  const double *P[5] = {X, X + 13, X + 26, X + 39, X + 52};\n"
            "  t_dots65(R, P, out);\n}\n"
            "void dots42(const double *R, const double *X, double *out) {\n"
            "  const double *P[2] = {X, X + 203};\n  t_dots42(R, P, out);\n}\n"
+           "void dots31(const double *R, const double *X, double *out) {\n"
+           "  const double *P[1] = {X};\n  t_dots31(R, P, out);\n}\n"
            "void matvec(double *y, const double *W, const double *x, int n, int m) {\n"
            "  int nz[128];\n  treespec_matvec_t(y, W, x, n, m, nz);\n}\n")
     rng = np.random.default_rng(5)
     ptr = ctypes.c_void_p
     for k, flags in enumerate(FLAG_SETS):
         lib = ctypes.CDLL(str(_build(tmp_path, f"dots{k}", src, compiler, flags)))
-        for fn, rows, nx, n in ((lib.dots65, 6, 5, 13), (lib.dots42, 4, 2, 203)):
+        for fn, rows, nx, n in ((lib.dots65, 6, 5, 13), (lib.dots42, 4, 2, 203),
+                                (lib.dots31, 3, 1, 29)):
             R, X = rng.normal(size=(rows, n)), rng.normal(size=(nx, n))
             out = np.zeros(nx * rows)
             fn(ptr(R.ctypes.data), ptr(X.ctypes.data), ptr(out.ctypes.data))

@@ -78,7 +78,9 @@ def dots_source(name: str, rows: int, nx: int, n: int) -> str:
             pairs = [(k, x) for k in ks for x in xs]
             acc = {kx: f"a{i}" for i, kx in enumerate(pairs)}
             body.append(f"  {{ /* rows {ks[0]}..{ks[-1]}, inputs {xs[0]}..{xs[-1]} */\n"
-                        f"    int i = 0;\n    treespec_lr lanes[{len(pairs)}][TREESPEC_LANES];\n"
+                        "    int i = 0;\n#ifdef TREESPEC_PAIRSUM\n"
+                        f"    treespec_lr sums[{len(pairs)} + TREESPEC_LANES];\n#else\n"
+                        f"    treespec_lr lanes[{len(pairs)}][TREESPEC_LANES];\n#endif\n"
                         "#ifdef TREESPEC_VEC\n"
                         f"    treespec_vr {', '.join(v + ' = {0}' for v in acc.values())};\n"
                         f"    treespec_vr {', '.join(f'x{x}' for x in xs)}, r;\n"
@@ -88,8 +90,7 @@ def dots_source(name: str, rows: int, nx: int, n: int) -> str:
                 body.append(f"      memcpy(&r, R + {k * n} + i, sizeof r);\n")
                 body += [f"      {acc[k, x]} += r * x{x};\n" for x in xs]
             body.append("    }\n")
-            body += [f"    memcpy(lanes[{i}], &{acc[kx]}, sizeof r);\n"
-                     for i, kx in enumerate(pairs)]
+            body.append(_pairwise_sums(list(acc.values())))
             body.append("#else\n    {\n      int l, p;\n"
                         f"      for (p = 0; p < {len(pairs)}; ++p)\n"
                         "        for (l = 0; l < TREESPEC_LANES; ++l) lanes[p][l] = 0;\n"
@@ -98,14 +99,51 @@ def dots_source(name: str, rows: int, nx: int, n: int) -> str:
             body += [f"          lanes[{i}][l] += R[{k * n} + i + l] * X[{x}][i + l];\n"
                      for i, (k, x) in enumerate(pairs)]
             body.append("        }\n    }\n#endif\n")
+            body.append("#ifndef TREESPEC_PAIRSUM\n")
             body += [f"    out[{x * rows + k}] = treespec_lane_sum(lanes[{i}]);\n"
                      for i, (k, x) in enumerate(pairs)]
+            body.append("#else\n")
+            body += [f"    out[{x * rows + k}] = sums[{i}];\n" for i, (k, x) in enumerate(pairs)]
+            body.append("#endif\n")
             body.append(f"    for (; i < {n}; ++i) {{\n")
             body += [f"      out[{x * rows + k}] += R[{k * n} + i] * X[{x}][i];\n"
                      for k, x in pairs]
             body.append("    }\n  }\n")
     body.append("}\n")
     return "".join(body)
+
+
+def _pairwise_sums(acc: list[str]) -> str:
+    """C that leaves in ``lanes`` each vector accumulator's lanes added pairwise, as
+    treespec_lane_sum adds them (the same order, so the same sums): with the compilers'
+    shuffles (TREESPEC_PAIRSUM), log2(lanes) levels that each add the adjacent lanes of
+    two vectors into one, the sum of accumulator p in sums[p] at the end; else each
+    accumulator stored for treespec_lane_sum."""
+    lines = ["#ifdef TREESPEC_PAIRSUM\n    {\n      const treespec_vr z = {0};\n"]
+    count, level, names = len(acc), 0, list(acc)
+    for lanes in (2, 4, 8, 16):
+        m = (count + 1) // 2
+        if level:
+            lines.append(f"#if TREESPEC_LANES >= {lanes}\n")
+        out = [f"v{i}" for i in range(m)]
+        terms = [f"TREESPEC_PAIRSUM({names[2 * i]}, {names[2 * i + 1] if 2 * i + 1 < count else 'z'})"
+                 for i in range(m)]
+        if level == 0:
+            lines.append(f"      treespec_vr {', '.join(f'{o} = {t}' for o, t in zip(out, terms))};\n")
+        else:
+            lines += [f"      {o} = {t};\n" for o, t in zip(out, terms)]
+        if level:
+            lines.append("#endif\n")
+        count, names, level = m, out, level + 1
+    # vector k holds accumulators k L .. k L + L - 1 once the levels for L lanes are done
+    lines.append("      memcpy(sums, &v0, sizeof z);\n")
+    for k in range(1, (len(acc) + 1) // 2):
+        lines.append(f"#if {k} * TREESPEC_LANES < {len(acc)}\n"
+                     f"      memcpy(sums + {k} * TREESPEC_LANES, &v{k}, sizeof z);\n#endif\n")
+    lines.append("    }\n#else\n")
+    lines += [f"    memcpy(lanes[{i}], &{a}, sizeof r);\n" for i, a in enumerate(acc)]
+    lines.append("#endif\n")
+    return "".join(lines)
 
 
 def leaf_source(prefix: str, leaf, n_par: int) -> str:
