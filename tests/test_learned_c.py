@@ -322,7 +322,7 @@ def test_fast_math_is_refused(tmp_path):
 
 FLOAT32 = "-DTREESPEC_LEARNED_FLOAT32"
 FLOAT_SETS = [["-O0", FLOAT32], ["-O2", FLOAT32], ["-O2", "-DTREESPEC_SCALAR", FLOAT32],
-              ["-O3", "-march=native", FLOAT32]]
+              ["-O3", "-march=native", FLOAT32], ["-O2", "-DTREESPEC_VEC_BYTES=64", FLOAT32]]
 
 
 @pytest.mark.parametrize("compiler", _compilers())
