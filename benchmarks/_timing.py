@@ -49,16 +49,26 @@ def alternate_timed(variants: dict, rounds: int) -> dict[str, dict[str, float]]:
         ratios = [t / b for t, b in zip(ts, base, strict=True)]
         p10, p90 = np.percentile(ratios, [10, 90])
         out[name] = {"s": statistics.median(ts), "ratio": statistics.median(ratios),
-                     "p10": float(p10), "p90": float(p90)}
+                     "p10": float(p10), "p90": float(p90), "times": ts}
     return out
 
 
-def arguments(rounds: int, block: int) -> tuple[argparse.Namespace, float]:
-    """The alternating benchmarks' ``--rounds`` and ``--block`` (defaults given), parsed,
-    and the load average before the run."""
+def pair_ratio(res: dict[str, dict], base: str, name: str) -> tuple[float, float, float]:
+    """The median, 10th and 90th percentile of the per-round ratio of ``name`` to ``base``
+    in an :func:`alternate_timed` result."""
+    ratios = [t / b for t, b in zip(res[name]["times"], res[base]["times"], strict=True)]
+    p10, p90 = np.percentile(ratios, [10, 90])
+    return statistics.median(ratios), float(p10), float(p90)
+
+
+def arguments(rounds: int, block: int, extra=None) -> tuple[argparse.Namespace, float]:
+    """The alternating benchmarks' ``--rounds`` and ``--block`` (defaults given) and any
+    ``extra(parser)`` adds, parsed, and the load average before the run."""
     parser = argparse.ArgumentParser()
     parser.add_argument("--rounds", type=int, default=rounds)
     parser.add_argument("--block", type=int, default=block)
+    if extra is not None:
+        extra(parser)
     return parser.parse_args(), os.getloadavg()[0]
 
 

@@ -11,7 +11,10 @@ per-round ratio to the floor (which moves with the machine's load as the builds 
 each build's qdot against the policy's CasADi virtual machine (MX, libm sin/cos). For the
 float32 path (-DTREESPEC_LEARNED_FLOAT32) also each leaf's outputs (p, M, Phi) against its
 MX at 1000 random node states, the largest error relative to the largest entry.
-Usage: python benchmarks/bench_learned_c.py [--rounds 15] [--block 300]
+``--against REV`` adds the same policy exported by commit REV's treespec (its files from
+`git archive`, its own ``policy()``), built at -O2 and -O3 -march=native with each
+compiler and alternated with the rest: the per-round ratio now / REV per build.
+Usage: python benchmarks/bench_learned_c.py [--rounds 15] [--block 300] [--against REV]
 """
 
 from __future__ import annotations
@@ -20,13 +23,14 @@ import os
 import platform
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 from _report import write_block
-from _timing import alternate_timed, arguments, example_block
+from _timing import alternate_timed, arguments, example_block, pair_ratio
 
 ROOT = Path(__file__).resolve().parents[1]
 Q = [0.1, -0.3, 0.2, -2.0, 0.1, 1.9, 0.7]
@@ -47,6 +51,19 @@ BUILDS = [
     ("clang -O3 -march=native, float32 learned leaves", "clang",
      "-O3 -march=native -DTREESPEC_LEARNED_FLOAT32"),
 ]
+AGAINST = ("gcc -O2", "gcc -O3 -march=native", "clang -O2", "clang -O3 -march=native")
+
+# run in commit REV's files: its policy(), exported; prints the policy's name and the
+# treespec it imported (to check that it is REV's)
+EXPORT_AT = """import sys
+from pathlib import Path
+sys.path[:0] = [sys.argv[1], sys.argv[1] + "/benchmarks"]
+import treespec
+from bench_learned_c import policy
+pol = policy()
+pol.export_c(Path(sys.argv[2]), build=False)
+print(pol.name, treespec.__file__)
+"""
 
 FLOOR = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -103,6 +120,21 @@ def build_floor(tmp: Path, pairs: int) -> Path:
     return tmp / "floor"
 
 
+def export_at(rev: str, tmp: Path) -> tuple[Path, str]:
+    """The benchmark's policy exported by commit ``rev``: its folder and the policy's name."""
+    src, out = tmp / "rev", tmp / "rev_export"
+    src.mkdir()
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True,
+                             check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
+    name, module = subprocess.run([sys.executable, "-c", EXPORT_AT, str(src), str(out)],
+                                  capture_output=True, text=True, check=True,
+                                  cwd=src).stdout.split()[-2:]
+    if not Path(module).resolve().is_relative_to(src.resolve()):
+        raise SystemExit(f"--against {rev}: imported {module}, not the commit's treespec")
+    return out, name
+
+
 def qdot(exe: Path) -> np.ndarray:
     text = subprocess.run([str(exe), *map(str, Q)], capture_output=True, text=True,
                           check=True).stdout
@@ -135,7 +167,8 @@ def float32_leaf_errors(pol, n: int = 1000) -> dict[str, float]:
 
 
 def main() -> None:
-    args, load = arguments(15, 300)
+    args, load = arguments(15, 300, lambda p: p.add_argument(
+        "--against", default="", help="a commit whose export of the same policy is timed too"))
     pol = policy()
     reference = np.asarray(pol.functions["c_policy"](np.array(Q), pol.params.defaults)).ravel()
     builds = [b for b in BUILDS if shutil.which(b[1])]
@@ -151,23 +184,47 @@ def main() -> None:
                     lambda: example_block(floor, args.block, Q)}
         variants |= {label: (lambda exe=exe: example_block(exe, args.block, Q))
                      for label, exe in exes.items()}
+        old = {}
+        if args.against:
+            rev_out, rev_name = export_at(args.against, tmp)
+            old = {f"{args.against}: {label}": build(tmp, rev_out, rev_name, "rev " + label, cc, fl)
+                   for label, cc, fl in builds if label in AGAINST}
+            variants |= {label: (lambda exe=exe: example_block(exe, args.block, Q))
+                         for label, exe in old.items()}
         res = alternate_timed(variants, args.rounds)
     lines = ["| build | us per call (median) | ratio to the floor (median of rounds, "
              "10th-90th percentile) | qdot against CasADi MX (relative) |",
              "|---|---|---|---|"]
     for label, r in res.items():
+        if label in old:
+            continue
         err = f"{errors[label]:.1e}" if label in errors else ""
         lines.append(f"| {label} | {1e6 * r['s']:.1f} | {r['ratio']:.3f} "
                      f"({r['p10']:.3f}-{r['p90']:.3f}) | {err} |")
         print(f"{label:48s} {1e6 * r['s']:8.1f} us  ratio {r['ratio']:.3f} "
               f"({r['p10']:.3f}-{r['p90']:.3f})  {err}")
+    if old:
+        lines += ["", f"Against commit {args.against} (its export of the same policy, built and run "
+                  "in the same rounds):", "",
+                  f"| build | {args.against}: us per call | now: us per call | now / "
+                  f"{args.against} (median of rounds, 10th-90th percentile) |", "|---|---|---|---|"]
+        for label in AGAINST:
+            key = f"{args.against}: {label}"
+            if key in res:
+                m, p10, p90 = pair_ratio(res, key, label)
+                lines.append(f"| {label} | {1e6 * res[key]['s']:.1f} | {1e6 * res[label]['s']:.1f} "
+                             f"| {m:.3f} ({p10:.3f}-{p90:.3f}) |")
+                print(f"{label:48s} {args.against}: {1e6 * res[key]['s']:.1f} us, now "
+                      f"{1e6 * res[label]['s']:.1f} us, ratio {m:.3f} ({p10:.3f}-{p90:.3f})")
     f32 = float32_leaf_errors(pol)
     lines += ["", "float32 learned leaves against their MX in double, 1000 node states each "
               "(the largest error relative to the largest entry): " +
               ", ".join(f"{k} {v:.1e}" for k, v in f32.items()) + "."]
     print(lines[-1])
     missing = [b[0] for b in BUILDS if b not in builds]
-    block = (f"`python benchmarks/bench_learned_c.py --rounds {args.rounds} --block {args.block}` "
+    against = f" --against {args.against}" if args.against else ""
+    block = (f"`python benchmarks/bench_learned_c.py --rounds {args.rounds} --block {args.block}"
+             f"{against}` "
              f"on {platform.machine()}, {os.cpu_count()} cores, "
              f"{time.strftime('%Y-%m-%d %H:%M')}, load average {load:.1f} (before) / "
              f"{os.getloadavg()[0]:.1f} (after); {_compilers()}. The paper's policy (3 learned "
