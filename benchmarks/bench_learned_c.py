@@ -204,8 +204,8 @@ def main() -> None:
         print(f"{label:48s} {1e6 * r['s']:8.1f} us  ratio {r['ratio']:.3f} "
               f"({r['p10']:.3f}-{r['p90']:.3f})  {err}")
     if old:
-        lines += ["", f"Against commit {args.against} (its export of the same policy, built and run "
-                  "in the same rounds):", "",
+        lines += ["", f"Against commit {args.against} (its export of the same policy, built "
+                  "and run in the same rounds):", "",
                   f"| build | {args.against}: us per call | now: us per call | now / "
                   f"{args.against} (median of rounds, 10th-90th percentile) |", "|---|---|---|---|"]
         for label in AGAINST:

@@ -114,27 +114,24 @@ def dots_source(name: str, rows: int, nx: int, n: int) -> str:
 
 
 def _pairwise_sums(acc: list[str]) -> str:
-    """C that leaves in ``lanes`` each vector accumulator's lanes added pairwise, as
-    treespec_lane_sum adds them (the same order, so the same sums): with the compilers'
-    shuffles (TREESPEC_PAIRSUM), log2(lanes) levels that each add the adjacent lanes of
-    two vectors into one, the sum of accumulator p in sums[p] at the end; else each
-    accumulator stored for treespec_lane_sum."""
+    """C that leaves each vector accumulator's lanes added pairwise, as treespec_lane_sum
+    adds them (the same order, so the same sums): with the compilers' shuffles
+    (TREESPEC_PAIRSUM), log2(lanes) levels that each add the adjacent lanes of two vectors
+    into one, the sum of accumulator p in sums[p] at the end; else each accumulator stored
+    in ``lanes`` for treespec_lane_sum."""
     lines = ["#ifdef TREESPEC_PAIRSUM\n    {\n      const treespec_vr z = {0};\n"]
-    count, level, names = len(acc), 0, list(acc)
-    for lanes in (2, 4, 8, 16):
-        m = (count + 1) // 2
-        if level:
-            lines.append(f"#if TREESPEC_LANES >= {lanes}\n")
-        out = [f"v{i}" for i in range(m)]
-        terms = [f"TREESPEC_PAIRSUM({names[2 * i]}, {names[2 * i + 1] if 2 * i + 1 < count else 'z'})"
-                 for i in range(m)]
+    names = list(acc)
+    for level, lanes in enumerate((2, 4, 8, 16)):
+        pairs = [(names[i], names[i + 1] if i + 1 < len(names) else "z")
+                 for i in range(0, len(names), 2)]
+        out = [f"v{i}" for i in range(len(pairs))]
+        sums = [f"{o} = TREESPEC_PAIRSUM({a}, {b})" for o, (a, b) in zip(out, pairs, strict=True)]
         if level == 0:
-            lines.append(f"      treespec_vr {', '.join(f'{o} = {t}' for o, t in zip(out, terms))};\n")
+            lines.append(f"      treespec_vr {', '.join(sums)};\n")
         else:
-            lines += [f"      {o} = {t};\n" for o, t in zip(out, terms)]
-        if level:
-            lines.append("#endif\n")
-        count, names, level = m, out, level + 1
+            lines += [f"#if TREESPEC_LANES >= {lanes}\n", *(f"      {t};\n" for t in sums),
+                      "#endif\n"]
+        names = out
     # vector k holds accumulators k L .. k L + L - 1 once the levels for L lanes are done
     lines.append("      memcpy(sums, &v0, sizeof z);\n")
     for k in range(1, (len(acc) + 1) // 2):
