@@ -149,6 +149,9 @@ def test_prepared_parameters_are_checked(tree, policy):
     with pytest.raises(TreespecError, match="'target' has size 3, got 2"):
         P.update(target=[0, 0])
     np.testing.assert_array_equal(P.vector, policy.params.defaults)  # a refused update
+    with pytest.raises(TreespecError, match="unknown parameter 'targte'"):
+        P.update(target=[0.1, 0.1, 0.1], targte=[0, 0, 0])  # the valid one is not written
+    np.testing.assert_array_equal(P.vector, policy.params.defaults)
     with pytest.raises(TreespecError, match="must be a Parameters object.*got list"):
         policy(q, [0.1, 0.2, 0.3])
     # the same tree's policies share the layout; another spec's is refused

@@ -52,8 +52,9 @@ class Parameters:
 
     def update(self, **values) -> Parameters:
         """Set the named parameters (checked as a call checks them); returns self."""
-        size = self._layout.size
-        self._vector[:size] = self._layout.pack(values, base=self._vector[:size])
+        checked = [self._layout.checked(name, value) for name, value in values.items()]
+        for p, arr, _ in checked:  # written once all are checked: a refused call changes none
+            self._vector[p.offset:p.offset + p.size] = arr.ravel()
         return self
 
     def __repr__(self) -> str:

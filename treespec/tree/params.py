@@ -53,28 +53,7 @@ class Params:
         vec = (self.defaults if base is None else base).copy()
         per_state: dict[str, np.ndarray] = {}
         for name, value in (overrides or {}).items():
-            p = self.items.get(name)
-            if p is None:
-                raise TreespecError(f"unknown parameter '{name}'" + did_you_mean(name, self.items))
-            try:
-                arr = np.asarray(value, dtype=float)
-            except (TypeError, ValueError):
-                raise TreespecError(f"parameter '{name}' must be numbers") from None
-            per_row = states is not None and arr.ndim == 2
-            if per_row and arr.shape != (states, p.size):
-                raise TreespecError(f"parameter '{name}' per state must have shape "
-                                    f"({states}, {p.size}); got {arr.shape}")
-            if not per_row and arr.ndim > 1:
-                raise TreespecError(f"parameter '{name}' is a vector of size {p.size}, got an "
-                                    f"array of shape {arr.shape}")
-            if not per_row and arr.size != p.size:
-                raise TreespecError(f"parameter '{name}' has size {p.size}, got {arr.size}")
-            if name in self.poses:
-                for row in arr.reshape(-1, p.size):
-                    try:
-                        check_pose(name, row)
-                    except ValueError as exc:
-                        raise TreespecError(str(exc)) from None
+            p, arr, per_row = self.checked(name, value, states)
             if per_row:
                 per_state[name] = arr
             else:
@@ -86,6 +65,34 @@ class Params:
             p = self.items[name]
             P[:, p.offset:p.offset + p.size] = arr
         return P
+
+    def checked(self, name: str, value: object,
+                states: int | None = None) -> tuple[Param, np.ndarray, bool]:
+        """(the parameter, ``value`` as floats, whether it is given per state): the checks
+        of :meth:`pack` for one named value."""
+        p = self.items.get(name)
+        if p is None:
+            raise TreespecError(f"unknown parameter '{name}'" + did_you_mean(name, self.items))
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise TreespecError(f"parameter '{name}' must be numbers") from None
+        per_row = states is not None and arr.ndim == 2
+        if per_row and arr.shape != (states, p.size):
+            raise TreespecError(f"parameter '{name}' per state must have shape "
+                                f"({states}, {p.size}); got {arr.shape}")
+        if not per_row and arr.ndim > 1:
+            raise TreespecError(f"parameter '{name}' is a vector of size {p.size}, got an "
+                                f"array of shape {arr.shape}")
+        if not per_row and arr.size != p.size:
+            raise TreespecError(f"parameter '{name}' has size {p.size}, got {arr.size}")
+        if name in self.poses:
+            for row in arr.reshape(-1, p.size):
+                try:
+                    check_pose(name, row)
+                except ValueError as exc:
+                    raise TreespecError(str(exc)) from None
+        return p, arr, per_row
 
     def layout(self) -> list[dict]:
         return [{"name": p.name, "offset": p.offset, "size": p.size,
