@@ -46,19 +46,23 @@ def alternate_timed(variants: dict, rounds: int) -> dict[str, dict[str, float]]:
     base = times[next(iter(variants))]
     out = {}
     for name, ts in times.items():
-        ratios = [t / b for t, b in zip(ts, base, strict=True)]
-        p10, p90 = np.percentile(ratios, [10, 90])
-        out[name] = {"s": statistics.median(ts), "ratio": statistics.median(ratios),
-                     "p10": float(p10), "p90": float(p90), "times": ts}
+        ratio, p10, p90 = _ratio_stats(ts, base)
+        out[name] = {"s": statistics.median(ts), "ratio": ratio, "p10": p10, "p90": p90,
+                     "times": ts}
     return out
+
+
+def _ratio_stats(times: list[float], base: list[float]) -> tuple[float, float, float]:
+    """The median, 10th and 90th percentile of the per-round ratios times / base."""
+    ratios = [t / b for t, b in zip(times, base, strict=True)]
+    p10, p90 = np.percentile(ratios, [10, 90])
+    return statistics.median(ratios), float(p10), float(p90)
 
 
 def pair_ratio(res: dict[str, dict], base: str, name: str) -> tuple[float, float, float]:
     """The median, 10th and 90th percentile of the per-round ratio of ``name`` to ``base``
     in an :func:`alternate_timed` result."""
-    ratios = [t / b for t, b in zip(res[name]["times"], res[base]["times"], strict=True)]
-    p10, p90 = np.percentile(ratios, [10, 90])
-    return statistics.median(ratios), float(p10), float(p90)
+    return _ratio_stats(res[name]["times"], res[base]["times"])
 
 
 def arguments(rounds: int, block: int, extra=None) -> tuple[argparse.Namespace, float]:

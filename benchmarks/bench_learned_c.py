@@ -182,15 +182,13 @@ def main() -> None:
                                max(1.0, np.abs(reference).max())) for label, exe in exes.items()}
         variants = {f"floor: {PAIRS} libm sin+cos pairs, scalar, -O2":
                     lambda: example_block(floor, args.block, Q)}
-        variants |= {label: (lambda exe=exe: example_block(exe, args.block, Q))
-                     for label, exe in exes.items()}
         old = {}
         if args.against:
             rev_out, rev_name = export_at(args.against, tmp)
             old = {f"{args.against}: {label}": build(tmp, rev_out, rev_name, "rev " + label, cc, fl)
                    for label, cc, fl in builds if label in AGAINST}
-            variants |= {label: (lambda exe=exe: example_block(exe, args.block, Q))
-                         for label, exe in old.items()}
+        variants |= {label: (lambda exe=exe: example_block(exe, args.block, Q))
+                     for label, exe in (exes | old).items()}
         res = alternate_timed(variants, args.rounds)
     lines = ["| build | us per call (median) | ratio to the floor (median of rounds, "
              "10th-90th percentile) | qdot against CasADi MX (relative) |",
