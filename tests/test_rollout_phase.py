@@ -14,7 +14,13 @@ from treespec.learn import train
 from treespec.learn.data import TrainingData, build_training_data
 from treespec.learn.demos import Demo, load_spec_demos
 from treespec.learn.modules import LearnedLeafModule
-from treespec.learn.rollout_phase import check_tree, velocity_function, windows
+from treespec.learn.rollout_phase import (
+    check_tree,
+    demonstration_windows,
+    rollout_error,
+    velocity_function,
+    windows,
+)
 from treespec.learn.train import TrainConfig
 
 
@@ -46,6 +52,23 @@ def test_windows_start_every_half_window_and_hold_the_end():
     np.testing.assert_array_equal(w.target[3, :, 0].numpy(), [7, 8, 8, 8])
     np.testing.assert_array_equal(w.target[5, :, 1].numpy(), [13, 14, 14, 14])
     np.testing.assert_allclose(w.dt.numpy(), 0.1)
+
+
+def test_demonstration_windows_are_the_whole_demonstrations():
+    """One window per demonstration from its first state, as long as the longest, the
+    shorter held at its last state."""
+    data = _data([6, 4], dt=0.1)
+    w = demonstration_windows(data)
+    assert len(w) == 2 and w.target.shape == (2, 5, 2)
+    np.testing.assert_array_equal(w.start.numpy(), [[0, 0], [0, 10]])
+    np.testing.assert_array_equal(w.target[0, :, 0].numpy(), [1, 2, 3, 4, 5])
+    np.testing.assert_array_equal(w.target[1, :, 1].numpy(), [11, 12, 13, 13, 13])
+    np.testing.assert_allclose(w.weight.numpy(), [0.5, 0.5])
+    np.testing.assert_allclose(w.dt.numpy(), 0.1)
+    untimed = TrainingData(data.q, data.qd, data.M_fixed, data.p_fixed, {}, {}, {},
+                           data.demo_index, None)
+    with pytest.raises(TreespecError, match="times"):
+        demonstration_windows(untimed)
 
 
 def test_windows_are_at_most_a_demonstration_long():
@@ -177,6 +200,28 @@ def test_the_phase_lowers_the_window_loss_of_the_saved_policy(tmp_path):
     assert _window_loss_of(policy, w) == pytest.approx(best, rel=1e-8)
     lines = (tmp_path / "out" / "rollout.csv").read_text().splitlines()
     assert lines[0] == "iteration,window_loss,run" and len(lines) == 10
+
+
+def test_the_rollout_error_is_that_of_the_compiled_policy(tmp_path):
+    """rollout_error (torch, goal latents once per rollout) against Euler rollouts of the
+    CasADi policy of the saved weights, in numpy; the run reports it and run.json has it."""
+    path, _ = spiral_demos(tmp_path / "demos.npz")
+    tree = tree_from_text(SPIRAL)
+    config = TrainConfig.from_spec(tree.source.spec, progress=False, epochs=5)
+    result = train(tree, path, tmp_path / "out", config)
+    data = build_training_data(tree, load_spec_demos(tree, path))
+    w = demonstration_windows(data)
+    expected = _window_loss_of(tree.compile(weights=result.weights), w)
+    assert expected > 0 and result.rollout_error == pytest.approx(expected, rel=1e-8)
+    import json
+
+    run = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert run["rollout_error"] == pytest.approx(expected, rel=1e-8) and run["seed"] == 0
+    leaf = tree.leaves["flow"]
+    module = LearnedLeafModule(leaf.spec, leaf.dim, leaf.weights)
+    v = velocity_function({"flow": module}, check_tree(tree, data, ["flow"]), data.goals,
+                          tree.regularization)
+    assert rollout_error(v, w) == pytest.approx(_window_loss_of(tree.compile(), w), rel=1e-8)
 
 
 def test_the_phase_is_off_by_default_and_for_other_modes(tmp_path):

@@ -176,6 +176,11 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_che
 @click.option("--metric-penalty", type=Number(0.0, open_low=False), default=None,
               help="end_to_end: weight of the learned leaves' share of the root metric")
 @click.option("--seed", type=Number(0, open_low=False, integer=True), default=None)
+@click.option("--seeds", type=Number(1, open_low=False, integer=True), default=None,
+              help="train this many seeds and keep the one whose rollouts do best "
+              "(default the spec's train.seeds)")
+@click.option("--workers", type=Number(1, open_low=False, integer=True), default=None,
+              help="processes for the seeds (default: one per core)")
 @click.option("--rollout-iterations", type=Number(0, open_low=False, integer=True), default=None,
               help="end_to_end: Adam steps of the rollout-matching phase after the epochs "
               "(0: none; default the spec's train.rollout_iterations)")
@@ -193,8 +198,8 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_che
               help="a goal reached: within this distance (m, or about rad for axes)")
 @reports_errors
 def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, batch_size, lr,
-          lr_schedule, weight_decay, metric_penalty, seed, rollout_iterations, single_link,
-          compile_, device,
+          lr_schedule, weight_decay, metric_penalty, seed, seeds, workers, rollout_iterations,
+          single_link, compile_, device,
           resume, select_starts, select_duration, select_tolerance) -> None:
     """Train SPEC's learned leaves on demonstrations; write OUT/weights.safetensors."""
     from .policy.compiled import load
@@ -206,7 +211,8 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
     config = TrainConfig.from_spec(tree.source.spec, mode=mode, epochs=epochs,
                                    batch_size=batch_size, lr=lr, lr_schedule=lr_schedule,
                                    weight_decay=weight_decay, metric_penalty=metric_penalty,
-                                   seed=seed, rollout_iterations=rollout_iterations,
+                                   seed=seed, seeds=seeds, workers=workers,
+                                   rollout_iterations=rollout_iterations,
                                    single_link=single_link, compile=compile_, device=device)
     starts = None
     if select_starts is not None:
@@ -233,6 +239,11 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
         losses = [v for _, v in result.rollout_history]
         click.echo(f"rollout phase: {len(losses) - 1} steps; window loss {losses[0]:.4g} -> "
                    f"best {min(losses):.4g}")
+    for seed_, error, validation, seconds in result.candidates:
+        chosen = " (kept)" if seed_ == result.seed else ""
+        click.echo(f"seed {seed_}: rollout error "
+                   f"{'-' if error is None else format(error, '.4g')}, best validation "
+                   f"{validation:.4g}, {seconds:.1f} s{chosen}")
     click.echo(f"wrote {result.weights}, {out / 'loss.csv'}")
     if starts is not None:
         _select(tree, result, starts, select_duration, select_tolerance, out)

@@ -17,3 +17,8 @@ def fused_adam(params, **options):
     """torch's Adam in its fused form: one kernel for all the parameters instead of a few
     per tensor (the default form took about an eighth of a LASA training step on CPU)."""
     return torch.optim.Adam(params, fused=True, **options)
+
+# torch.compile's options for the training steps: the graph's wrapper in C++ instead of
+# Python (the steps are small enough that calling each kernel from Python cost about a
+# tenth of them: LASA's epoch step 0.91x, its rollout step 0.89x)
+COMPILE_OPTIONS = {"cpp_wrapper": True}

@@ -71,12 +71,18 @@ class CouplingChain(nn.Module):
         # compiled, the features' argument as a broadcast sum over the layer's few inputs,
         # which torch.compile fuses with the sin/cos below instead of calling a matrix
         # product (steps 0.92-0.95x on a LASA shape and on the Panda tree); eager, the
-        # matrix product (the sum was 1.02-1.05x there); the sums over the features stay
-        # matrix products, which were faster compiled on the Panda tree
+        # matrix product (the sum was 1.02-1.05x there). The sums over the features: into
+        # one output (nb = 1, a 2-D chain), compiled, a fused reduction as well (LASA's
+        # epoch step 0.93x, its rollout step 0.82x); into several, matrix products (the
+        # fused sums took the Panda tree's 3-D chains, nb = 2, to 1.68x)
+        compiling = torch.compiler.is_compiling()
         arg = (ya[:, :, None] * alpha[None]).sum(1) + beta \
-            if torch.compiler.is_compiling() else torch.addmm(beta, ya, alpha)  # (B, D)
+            if compiling else torch.addmm(beta, ya, alpha)  # (B, D)
         feat = scale * torch.cos(arg)
-        s, t = feat @ ts, feat @ tt
+        if compiling and yb.shape[1] == 1:
+            s, t = (feat * ts[:, 0]).sum(1, keepdim=True), (feat * tt[:, 0]).sum(1, keepdim=True)
+        else:
+            s, t = feat @ ts, feat @ tt
         es = torch.exp(s)
         yb_new = yb * es + t
         out = torch.cat([ya, yb_new] if first_a else [yb_new, ya], dim=1)
@@ -146,13 +152,15 @@ class CholeskyMetric(nn.Module):
             L[:, self.rows, self.cols] = off
         return L
 
-    def forward(self, w: torch.Tensor, w_goal: torch.Tensor | None = None) -> torch.Tensor:
-        """M_d(w) (B, n, n): L L^T, or with ``w_goal`` (1 or B, n) the goal-isotropic
-        a I + B B^T, B = L(w) - L(w*), a = |L(w*)|_F^2 / n."""
+    def forward(self, w: torch.Tensor, w_goal: torch.Tensor | None = None,
+                goal_factor: torch.Tensor | None = None) -> torch.Tensor:
+        """M_d(w) (B, n, n): L L^T, or with ``w_goal`` (1 or B, n), or its factor L(w*)
+        ``goal_factor``, the goal-isotropic a I + B B^T, B = L(w) - L(w*),
+        a = |L(w*)|_F^2 / n."""
         L = self.factor(w)
-        if w_goal is None:
+        if w_goal is None and goal_factor is None:
             return L @ L.transpose(-1, -2)
-        Lg = self.factor(w_goal)
+        Lg = self.factor(w_goal) if goal_factor is None else goal_factor
         Bm = L - Lg
         a = (Lg**2).sum((-1, -2)) / self.n
         eye = torch.eye(self.n, dtype=w.dtype, device=w.device)
@@ -175,9 +183,20 @@ class LearnedLeafModule(nn.Module):
                                                     dtype=DTYPE)) \
             if spec.potential == "soft" else None
 
-    def forward(self, z: torch.Tensor, goal: torch.Tensor):
-        w, J = self.chain(z)
+    def goal_latent(self, goal: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(w*, L(w*)): the goal's latent point (1, n) and, for the goal-isotropic metric,
+        its metric factor (1, n, n) (else None): what the forward passes of every state
+        share. A caller that evaluates many batches with the same weights (a rollout's
+        steps) computes them once and passes them as ``latent``."""
         w_goal, _ = self.chain(goal.reshape(-1, self.n), jacobian=False)
+        return w_goal, self.metric.factor(w_goal) \
+            if self.spec.metric_form == "goal_isotropic" else None
+
+    def forward(self, z: torch.Tensor, goal: torch.Tensor, latent=None):
+        """(p, M, Phi) at the states ``z``; ``latent``: :meth:`goal_latent` of ``goal``,
+        computed here when not given."""
+        w, J = self.chain(z)
+        w_goal, goal_factor = self.goal_latent(goal) if latent is None else latent
         e = w - w_goal
         if self.log_length is not None:  # soft
             length = torch.exp(self.log_length)
@@ -185,7 +204,7 @@ class LearnedLeafModule(nn.Module):
             grad, phi = e / r[:, None], r - length
         else:
             grad, phi = e, 0.5 * (e**2).sum(-1)
-        Md = self.metric(w, w_goal if self.spec.metric_form == "goal_isotropic" else None)
+        Md = self.metric(w, goal_factor=goal_factor)
         p = -(J.transpose(-1, -2) @ grad[:, :, None])[:, :, 0]
         M = J.transpose(-1, -2) @ Md @ J
         return p, M, phi

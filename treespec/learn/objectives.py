@@ -17,12 +17,14 @@ from .data import TrainingData
 
 
 def policy_velocity(modules: dict[str, nn.Module], data: TrainingData, eps: float,
-                    traces: list | None = None) -> torch.Tensor:
+                    traces: list | None = None, latents: dict | None = None) -> torch.Tensor:
     """qd = (M_fixed + sum_k J_k^T M_k J_k + eps I)^-1 (p_fixed + sum_k J_k^T p_k), (B, d).
 
     ``traces``, if given, receives tr(J_k^T M_k J_k) / tr(M_fixed) per learned leaf (B,):
     how much of the root metric each learned leaf holds against the hand-designed ones;
     0 at states where these have no metric (nothing to keep in charge there).
+    ``latents``: each learned leaf's :meth:`LearnedLeafModule.goal_latent`, where the
+    caller has them (computed per call otherwise).
     """
     d = data.q.shape[1]
     M = data.M_fixed + eps * torch.eye(d, dtype=data.q.dtype, device=data.q.device)
@@ -31,7 +33,7 @@ def policy_velocity(modules: dict[str, nn.Module], data: TrainingData, eps: floa
     fixed = torch.where(has_fixed, fixed, torch.ones_like(fixed))
     p = data.p_fixed
     for k, module in modules.items():
-        pk, Mk, _ = module(data.z[k], data.goals[k])
+        pk, Mk, _ = module(data.z[k], data.goals[k], (latents or {}).get(k))
         Jk = data.J[k]
         Jt = Jk.transpose(-1, -2)
         JMJ = Jt @ Mk @ Jk

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import TreespecError
-from ._torch import fused_adam, torch
+from ._torch import COMPILE_OPTIONS, fused_adam, torch
 from .data import TrainingData
 from .objectives import policy_velocity
 
@@ -120,31 +120,80 @@ def windows(data: TrainingData, horizon: float, steps: int | None = None) -> Win
     return Windows(tensor(starts), tensor(targets), tensor(dts), tensor(weight))
 
 
-def velocity_function(modules, nodes: dict[str, AffineNode], goals: dict, eps: float):
+class PolicyVelocity:
     """qd = pi(q) of the whole policy at a batch of states, (B, d) -> (B, d): the resolve
-    of :func:`policy_velocity` with the nodes' coordinates and Jacobians from their maps."""
+    of :func:`policy_velocity` with the nodes' coordinates and Jacobians from their maps.
+    ``latents()`` are the learned leaves' goal latents (:meth:`LearnedLeafModule.goal_latent`),
+    which depend on the weights only: a rollout computes them once for all its steps and
+    passes them to each call (the goal's pass through the chain was about 8% of a step)."""
 
-    def velocity(q: torch.Tensor) -> torch.Tensor:
+    def __init__(self, modules, nodes: dict[str, AffineNode], goals: dict, eps: float):
+        self.modules, self.nodes, self.goals, self.eps = modules, nodes, goals, eps
+
+    def latents(self) -> dict:
+        return {k: m.goal_latent(self.goals[k]) for k, m in self.modules.items()}
+
+    def __call__(self, q: torch.Tensor, latents: dict | None = None) -> torch.Tensor:
         B, d = q.shape
         zeros = torch.zeros(B, d, dtype=q.dtype, device=q.device)
-        z = {k: q @ node.A.T + node.c for k, node in nodes.items()}
-        J = {k: node.A.expand(B, *node.A.shape) for k, node in nodes.items()}
+        z = {k: q @ node.A.T + node.c for k, node in self.nodes.items()}
+        J = {k: node.A.expand(B, *node.A.shape) for k, node in self.nodes.items()}
         state = TrainingData(q, zeros, torch.zeros(B, d, d, dtype=q.dtype, device=q.device),
-                             zeros, z, J, goals, np.zeros(0))
-        return policy_velocity(modules, state, eps)
-
-    return velocity
+                             zeros, z, J, self.goals, np.zeros(0))
+        return policy_velocity(self.modules, state, self.eps, latents=latents)
 
 
-def window_loss(step, w: Windows) -> torch.Tensor:
+def velocity_function(modules, nodes: dict[str, AffineNode], goals: dict,
+                      eps: float) -> PolicyVelocity:
+    """The whole policy's velocity (:class:`PolicyVelocity`) of ``modules``."""
+    return PolicyVelocity(modules, nodes, goals, eps)
+
+
+def window_loss(step, w: Windows, latents: dict | None = None) -> torch.Tensor:
     """Mean over the windows and their steps of |x(t) - x_demo(t)|^2, Euler through
-    ``step``."""
+    ``step(x, dt, latents)``."""
     x = w.start
     total = torch.zeros((), dtype=x.dtype, device=x.device)
     for h in range(w.target.shape[1]):
-        x = step(x, w.dt[:, h])
+        x = step(x, w.dt[:, h], latents)
         total = total + (((x - w.target[:, h]) ** 2).sum(-1) * w.weight).sum()
     return total / w.target.shape[1]
+
+
+def demonstration_windows(data: TrainingData) -> Windows:
+    """One window per demonstration: from its first state over all its time steps (the
+    shorter ones held at their last state up to the longest's length)."""
+    if data.t is None:
+        raise TreespecError("the rollout error needs the demonstrations' times")
+    q = data.q.detach().cpu().numpy()
+    t, index = np.asarray(data.t, float), np.asarray(data.demo_index)
+    demos = [rows for rows in (np.nonzero(index == i)[0]
+                               for i in dict.fromkeys(index.tolist())) if len(rows) > 1]
+    if not demos:
+        raise TreespecError("the rollout error needs demonstrations of two states or more")
+    H = max(len(rows) for rows in demos) - 1
+    targets, dts = [], []
+    for rows in demos:
+        pad = H - (len(rows) - 1)
+        dt = np.diff(t[rows])
+        targets.append(np.concatenate([q[rows[1:]], np.repeat(q[rows[-1:]], pad, 0)]))
+        dts.append(np.concatenate([dt, np.full(pad, dt[-1])]))
+    dtype, device = data.q.dtype, data.q.device
+    tensor = lambda a: torch.as_tensor(np.array(a), dtype=dtype, device=device)  # noqa: E731
+    return Windows(tensor([q[rows[0]] for rows in demos]), tensor(targets), tensor(dts),
+                   tensor([1.0 / len(demos)] * len(demos)))
+
+
+def rollout_error(velocity: PolicyVelocity, w: Windows) -> float:
+    """The window loss of ``velocity`` over ``w`` (no gradient): with
+    :func:`demonstration_windows`, how far the whole rollouts from the demonstrations'
+    starts stray from them (mean squared distance at the same times)."""
+
+    def step(x, dt, latents):
+        return x + dt[:, None] * velocity(x, latents)
+
+    with torch.no_grad():
+        return float(window_loss(step, w, velocity.latents()))
 
 
 def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
@@ -153,14 +202,14 @@ def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
     (``snapshot()`` taken at the lowest loss, [(i, the loss before step i)] with the loss
     of the last weights as its last entry)."""
 
-    def step(x, dt):
-        return x + dt[:, None] * velocity(x)
+    def step(x, dt, latents):
+        return x + dt[:, None] * velocity(x, latents)
 
     # the number of windows varies with the data: compiled with symbolic sizes, one graph
     # serves every data set of the same dimension (as fast per step as a graph for one
     # size, measured on LASA; a graph per window count cost a compile of about a minute
     # for each new count)
-    fast = torch.compile(step, dynamic=True) if compile else step
+    fast = torch.compile(step, dynamic=True, options=COMPILE_OPTIONS) if compile else step
     # every step after the first sees a state that requires grad; the first one's too,
     # so that torch.compile traces one graph instead of two (the state's gradient is
     # the input gradient the backward pass computes for the later steps anyway)
@@ -171,7 +220,9 @@ def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
     for i in range(iterations + 1):
         final = i == iterations
         with torch.set_grad_enabled(not final):  # the last weights: a forward pass only
-            loss = window_loss(step, w) if final else window_loss(fast, train_windows)
+            latents = velocity.latents()  # once per iteration, for all its steps
+            loss = window_loss(step, w, latents) if final else \
+                window_loss(fast, train_windows, latents)
         value = float(loss.detach())
         if not np.isfinite(value):
             raise TreespecError(f"the rollout phase diverged at iteration {i} (loss {value}); "

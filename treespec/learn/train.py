@@ -25,7 +25,7 @@ from ..errors import TreespecError
 from ..spec.models import TrainSpec
 from ..tree.weights import Weights, load_weights, save_weights, weights_key
 from . import rollout_phase
-from ._torch import fused_adam, torch
+from ._torch import COMPILE_OPTIONS, fused_adam, torch
 from .data import TrainingData, build_training_data
 from .demos import load_spec_demos
 from .joint_space import build_mlp, mlp_weights
@@ -61,6 +61,8 @@ class TrainConfig:
     validation: float = _spec("validation")
     patience: int = _spec("patience")
     seed: int = _spec("seed")
+    seeds: int = _spec("seeds")
+    workers: int | None = None  # processes for the seeds (None: one per core, at most seeds)
     rollout_iterations: int = _spec("rollout_iterations")
     rollout_horizon: float = _spec("rollout_horizon")
     rollout_steps: int | None = _spec("rollout_steps")
@@ -113,6 +115,13 @@ class TrainResult:
     # the weights at every ``snapshot_every``-th epoch of this run (in memory; a resumed
     # run has those since it resumed), candidates for a selection on rollouts
     snapshots: list[Weights] = field(default_factory=list)
+    # how far the policy's rollouts from the demonstrations' starts stray from them (mean
+    # squared distance at the same times; rollout_phase.rollout_error); None for trees
+    # the rollout phase cannot roll out in torch
+    rollout_error: float | None = None
+    # with train.seeds > 1: every seed's (seed, rollout_error, best validation, seconds)
+    candidates: list[tuple[int, float | None, float, float]] = field(default_factory=list)
+    seed: int = 0  # the seed of this run (with train.seeds > 1, of the one kept)
 
     @property
     def first_loss(self) -> float:
@@ -165,7 +174,7 @@ def _objective(config, tree, modules, mlp, penalty: bool = True):
 
 def _compiled(objective):
     try:
-        return torch.compile(objective, dynamic=False)
+        return torch.compile(objective, dynamic=False, options=COMPILE_OPTIONS)
     except Exception as exc:  # torch.compile is unavailable on this platform or Python
         raise TreespecError(f"train.compile: torch.compile is unavailable here ({exc}); "
                             "set compile: false") from None
@@ -232,7 +241,7 @@ def _progress(enabled: bool, total: int):
 
 
 OUTPUTS = ("weights.safetensors", "checkpoint.safetensors", "loss.csv", "loss.png", "run.json",
-           "selection.csv", "rollout.csv")
+           "selection.csv", "rollout.csv", "seeds.csv")
 RESUME = "~resume."  # checkpoint tensors that are not weights ('~' is never in a leaf name)
 
 
@@ -312,9 +321,13 @@ def _clear_outputs(out: Path) -> None:
         (out / name).unlink(missing_ok=True)
 
 
-def _write_run(out: Path, state: _State, config, status: str) -> None:
+def _write_run(out: Path, state: _State, config, status: str,
+               rollout_error: float | None = None) -> None:
     info = {"run": state.run, "spec_key": state.key, "mode": config.mode, "status": status,
-            "epoch": state.epoch, "time": time.strftime("%Y-%m-%dT%H:%M:%S")}
+            "epoch": state.epoch, "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
+            "seed": config.seed}
+    if rollout_error is not None:
+        info["rollout_error"] = rollout_error if np.isfinite(rollout_error) else None
     tmp = out / ".run.json.part"
     tmp.write_text(json.dumps(info, indent=2) + "\n")
     os.replace(tmp, out / "run.json")
@@ -332,6 +345,13 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     config = config or TrainConfig.from_spec(tree.source.spec)
     if config.mode not in MODES:
         raise TreespecError(f"unknown mode '{config.mode}'; known: {', '.join(MODES)}")
+    if config.seeds > 1:
+        if resume:
+            raise TreespecError("--resume continues one training; this spec trains "
+                                f"{config.seeds} seeds (train.seeds): set seeds: 1 to resume")
+        from .seeds import train_seeds
+
+        return train_seeds(tree, demos_path, out, config, data)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
@@ -398,10 +418,30 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     weights_path = save_weights(out / "weights.safetensors", best_state)
     _write_curve(out, state.history, state.lrs, state.run)
     (out / "checkpoint.safetensors").unlink(missing_ok=True)
-    _write_run(out, state, config, "complete")
+    error = _rollout_error(config, tree, data, names, best_state)
+    _write_run(out, state, config, "complete", error)
     return TrainResult(config.mode, weights_path, state.history, state.best_epoch,
                        time.perf_counter() - t_start, len(data), initial, state.lrs,
-                       rollout_history, state.snapshots)
+                       rollout_history, state.snapshots, error, seed=config.seed)
+
+
+def _rollout_error(config, tree, data, names, weights: Weights) -> float | None:
+    """rollout_phase.rollout_error of ``weights`` from the demonstrations' starts (inf where
+    a rollout leaves the finite numbers); None for the joint-space MLP, data without
+    times, and trees the rollout phase cannot roll out in torch."""
+    if config.mode == "joint_space" or data.t is None:
+        return None
+    try:
+        nodes = rollout_phase.check_tree(tree, data, names)
+        windows = rollout_phase.demonstration_windows(data)
+    except TreespecError:
+        return None
+    modules = {k: LearnedLeafModule(tree.leaves[k].spec, tree.leaves[k].dim,
+                                    weights.leaf(k)).to(data.q.device) for k in nodes}
+    velocity = rollout_phase.velocity_function(modules, nodes, data.goals, tree.regularization)
+    with np.errstate(all="ignore"):
+        error = rollout_phase.rollout_error(velocity, windows)
+    return error if np.isfinite(error) else float("inf")
 
 
 def _rollout_setup(config, tree, data, names):

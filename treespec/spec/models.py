@@ -402,6 +402,11 @@ class TrainSpec(Model):
     patience: Annotated[int, Field(ge=1)] = Field(50,
         description="stop after this many epochs without a better validation loss")
     seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the split and the batches")
+    seeds: Annotated[int, Field(ge=1, le=64)] = Field(1,
+        description="train this many seeds (seed, seed + 1, ...) and keep the one whose "
+        "rollouts from the demonstrations' starts follow them best (or, for trees that "
+        "cannot be rolled out in torch, the lowest validation loss); side by side, one "
+        "per core; docs/learning.md#seeds")
     rollout_iterations: Annotated[int, Field(ge=0, le=100000)] = Field(0,
         description="end_to_end: Adam steps of a rollout-matching phase after the epochs "
         "(Euler rollouts of the policy over windows of the demonstrations, each started "

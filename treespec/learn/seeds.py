@@ -1,0 +1,145 @@
+"""``train.seeds``: train several seeds and keep the one whose rollouts do best.
+
+A training's outcome depends on its seed (the validation split and the order of the
+batches) in a way the validation loss does not show: on LASA one seed in three let the
+rollouts of a shape drift off it, each a little inward, with a velocity fit as good as
+the other seeds' (docs/results-lasa.md). With ``seeds: K`` a run trains the seeds
+``seed`` .. ``seed + K - 1`` and keeps the candidate whose Euler rollouts of the whole
+policy, from each demonstration's first state, stay closest to the demonstrations (the
+mean squared distance at the same times, :func:`rollout_phase.rollout_error`); for trees
+that cannot be rolled out in torch (hand-designed leaves, nodes that are not affine in
+the joints), the lowest validation loss.
+
+The candidates train side by side, one worker process per core with one torch thread
+each (this process trains its share too): their steps are small and bound by the cost
+of each operation, not by arithmetic, so two one-thread trainings on two cores took
+about as long as one two-thread training (1.08x on LASA). The tree and the data reach
+the workers through multiprocessing, in memory, from this process; the weights come back
+as the candidates' safetensors files, which this process reads like any other.
+"""
+
+from __future__ import annotations
+
+import atexit
+import csv
+import multiprocessing
+import os
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+from ..errors import TreespecError
+from ._torch import torch
+from .data import build_training_data
+from .demos import load_spec_demos
+
+_POOLS: dict[tuple[int, int], ProcessPoolExecutor] = {}  # (processes, threads) -> pool
+
+
+def _init_worker(threads: int) -> None:
+    torch.set_num_threads(threads)
+
+
+def _pool(processes: int, threads: int) -> ProcessPoolExecutor:
+    """A pool of ``processes`` workers with ``threads`` torch threads each, kept for the
+    next run (a worker's first training loads the compiled steps: seconds)."""
+    key = (processes, threads)
+    if key not in _POOLS:
+        _POOLS[key] = ProcessPoolExecutor(processes, multiprocessing.get_context("spawn"),
+                                          initializer=_init_worker, initargs=(threads,))
+    return _POOLS[key]
+
+
+@atexit.register
+def _close_pools() -> None:
+    for pool in _POOLS.values():
+        pool.shutdown(cancel_futures=True)
+    _POOLS.clear()
+
+
+def _train_one(tree, data, out: Path, config):
+    """One candidate (runs in a worker or here): its TrainResult without the snapshots
+    (weights reach the caller as files only)."""
+    from .train import train
+
+    result = train(tree, None, out, config, data=data)
+    return replace(result, snapshots=[])
+
+
+def _workers(config, n: int) -> int:
+    if config.device != "cpu":
+        return 1  # one device: the candidates one after another
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
+        (os.cpu_count() or 1)
+    return max(1, min(n, config.workers if config.workers else cores))
+
+
+def _score(result) -> tuple[float, float]:
+    error = result.rollout_error
+    return (error if error is not None else float("inf"), result.best_validation)
+
+
+def train_seeds(tree, demos_path, out, config, data=None):
+    """Train ``config.seeds`` candidates (seeds ``config.seed`` + 0, 1, ...), copy the
+    chosen one's files into ``out`` and list every candidate in ``out``/seeds.csv; the
+    chosen TrainResult, its ``candidates`` set and ``seconds`` the whole run's."""
+    t0 = time.perf_counter()
+    if config.snapshot_every:
+        raise TreespecError("selecting among snapshots (--select-starts) trains one seed; "
+                            f"this spec trains {config.seeds} (train.seeds): set seeds: 1")
+    if data is None:
+        data = build_training_data(tree, load_spec_demos(tree, demos_path))
+    from .train import _clear_outputs
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _clear_outputs(out)
+    seeds = [config.seed + i for i in range(config.seeds)]
+    configs = [replace(config, seed=s, seeds=1, progress=False, workers=None) for s in seeds]
+    workers = _workers(config, len(seeds))
+    threads = max(1, torch.get_num_threads() // workers)
+    with tempfile.TemporaryDirectory(prefix=".seeds-", dir=out) as tmp:
+        dirs = [Path(tmp) / f"seed-{s}" for s in seeds]
+        mine = list(range(0, len(seeds), workers))  # this process's share
+        futures = {}
+        if workers > 1:
+            pool = _pool(workers - 1, threads)
+            futures = {i: pool.submit(_train_one, tree, data, dirs[i], configs[i])
+                       for i in range(len(seeds)) if i not in mine}
+        results = {}
+        before = torch.get_num_threads()
+        torch.set_num_threads(threads)
+        try:
+            for i in mine:
+                results[i] = _train_one(tree, data, dirs[i], configs[i])
+        finally:
+            torch.set_num_threads(before)
+        for i, future in futures.items():
+            results[i] = future.result()
+        ranked = sorted(results, key=lambda i: (*_score(results[i]), seeds[i]))
+        best = ranked[0]
+        for path in dirs[best].iterdir():
+            if path.is_file():
+                os.replace(path, out / path.name)
+    _write_candidates(out / "seeds.csv", seeds, results, best)
+    chosen = results[best]
+    return replace(chosen, weights=out / chosen.weights.name,
+                   seconds=time.perf_counter() - t0,
+                   candidates=[(seeds[i], results[i].rollout_error,
+                                results[i].best_validation, results[i].seconds)
+                               for i in range(len(seeds))])
+
+
+def _write_candidates(path: Path, seeds, results, best: int) -> None:
+    tmp = path.with_name(f".{path.name}.part")
+    with tmp.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["seed", "rollout_error", "best_validation", "seconds", "chosen"])
+        for i, s in enumerate(seeds):
+            r = results[i]
+            w.writerow([s, "" if r.rollout_error is None else r.rollout_error,
+                        r.best_validation, r.seconds, int(i == best)])
+    os.replace(tmp, path)
+
