@@ -408,7 +408,9 @@ def main() -> None:
     parser.add_argument("--protocol", choices=("treespec", "reference"), default="treespec",
                         help="treespec's preprocessing and metrics, or the reference "
                         "method's (treespec.apps.lasa)")
-    parser.add_argument("--seeds", type=int, default=1, help="training seeds per shape")
+    parser.add_argument("--seeds", type=int, default=1, help="independent runs per shape "
+                        "(each trains tasks/lasa.yaml's train.seeds seeds, K: the runs' "
+                        "base seeds are 0, K, 2K, ...)")
     parser.add_argument("--rollout", type=int, default=None, help="steps of the rollout "
                         "phase (default: tasks/lasa.yaml's train.rollout_iterations)")
     args = parser.parse_args()
@@ -420,15 +422,16 @@ def main() -> None:
     trees = models(args.models.split(","))
     if args.epochs is None:
         args.epochs = next(iter(trees.values())).source.spec.train.epochs
+    per_run = next(iter(trees.values())).source.spec.train.seeds
     names = args.shapes.split(",") if args.shapes else shape_names()
     if args.after:
         names = names[names.index(args.after) + 1:]
     t0 = time.perf_counter()
     results = []
     for name in names:
-        for seed in range(args.seeds):
+        for run in range(args.seeds):
             rows = evaluate_shape(trees, name, args.epochs, args.loo or args.loo_only,
-                                  seed=seed, every_demo=not args.loo_only,
+                                  seed=run * per_run, every_demo=not args.loo_only,
                                   protocol=args.protocol, rollout=args.rollout)
             for r in rows:
                 print(json.dumps({k: v for k, v in r.items() if k != "_policy"}), flush=True)

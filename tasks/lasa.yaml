@@ -17,7 +17,9 @@
 # seconds: LASA's shapes are recorded at three rates (0.01-0.03 s a step in the reference
 # protocol), and with windows of 0.4 s or 0.8 s 40 steps was the better length at each
 # rate; a window's cost grows with its steps, so every shape now trains in about the same
-# time.
+# time. Two seeds, side by side on two cores, and the one whose rollouts from the
+# demonstrations' starts stay closest to them kept: one seed in three let the rollouts of
+# Leaf_2 and PShape drift off the shape with as good a velocity fit (docs/learning.md#seeds).
 treespec: 1
 name: lasa
 robot: {dof: 2}
@@ -37,3 +39,4 @@ train:
   rollout_iterations: 80
   rollout_steps: 40
   rollout_lr: 1.0e-3
+  seeds: 2

@@ -18,7 +18,10 @@ def fused_adam(params, **options):
     per tensor (the default form took about an eighth of a LASA training step on CPU)."""
     return torch.optim.Adam(params, fused=True, **options)
 
-# torch.compile's options for the training steps: the graph's wrapper in C++ instead of
-# Python (the steps are small enough that calling each kernel from Python cost about a
-# tenth of them: LASA's epoch step 0.91x, its rollout step 0.89x)
-COMPILE_OPTIONS = {"cpp_wrapper": True}
+# torch.compile's options for the training steps of trees whose leaves are all learned on
+# nodes affine in the joints (the trees the rollout phase takes: no kinematics in the
+# graph): the graph's wrapper in C++ instead of Python. Their steps are small enough that
+# calling each kernel from Python cost about a tenth of them (LASA: epoch step 0.91x,
+# rollout step 0.89x); for a Panda tree with hand-designed leaves the C++ wrapper took gcc
+# minutes to compile, so those keep the Python wrapper.
+SMALL_GRAPH_OPTIONS = {"cpp_wrapper": True}

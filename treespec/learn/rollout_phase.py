@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import TreespecError
-from ._torch import COMPILE_OPTIONS, fused_adam, torch
+from ._torch import SMALL_GRAPH_OPTIONS, fused_adam, torch
 from .data import TrainingData
 from .objectives import policy_velocity
 
@@ -209,7 +209,7 @@ def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
     # serves every data set of the same dimension (as fast per step as a graph for one
     # size, measured on LASA; a graph per window count cost a compile of about a minute
     # for each new count)
-    fast = torch.compile(step, dynamic=True, options=COMPILE_OPTIONS) if compile else step
+    fast = torch.compile(step, dynamic=True, options=SMALL_GRAPH_OPTIONS) if compile else step
     # every step after the first sees a state that requires grad; the first one's too,
     # so that torch.compile traces one graph instead of two (the state's gradient is
     # the input gradient the backward pass computes for the later steps anyway)

@@ -24,6 +24,7 @@ import atexit
 import csv
 import multiprocessing
 import os
+import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -44,12 +45,30 @@ def _init_worker(threads: int) -> None:
 
 def _pool(processes: int, threads: int) -> ProcessPoolExecutor:
     """A pool of ``processes`` workers with ``threads`` torch threads each, kept for the
-    next run (a worker's first training loads the compiled steps: seconds)."""
+    next run (a worker's first training loads the compiled steps: seconds). The workers
+    start here, with the calling script hidden from them: a fresh ("spawn") worker
+    otherwise runs the main module again, and a script without a ``__main__`` guard
+    would train again in each of them. They need nothing from it: what they run and
+    receive is treespec's."""
     key = (processes, threads)
     if key not in _POOLS:
-        _POOLS[key] = ProcessPoolExecutor(processes, multiprocessing.get_context("spawn"),
-                                          initializer=_init_worker, initargs=(threads,))
+        pool = ProcessPoolExecutor(processes, multiprocessing.get_context("spawn"),
+                                   initializer=_init_worker, initargs=(threads,))
+        main = sys.modules["__main__"]
+        saved = {k: main.__dict__[k] for k in ("__file__", "__spec__") if k in main.__dict__}
+        try:
+            main.__dict__.pop("__file__", None)
+            main.__spec__ = None
+            list(pool.map(_started, range(processes)))  # every worker up before restoring
+        finally:
+            main.__dict__.pop("__spec__", None)
+            main.__dict__.update(saved)
+        _POOLS[key] = pool
     return _POOLS[key]
+
+
+def _started(_: int) -> int:
+    return os.getpid()
 
 
 @atexit.register

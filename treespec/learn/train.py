@@ -25,7 +25,7 @@ from ..errors import TreespecError
 from ..spec.models import TrainSpec
 from ..tree.weights import Weights, load_weights, save_weights, weights_key
 from . import rollout_phase
-from ._torch import COMPILE_OPTIONS, fused_adam, torch
+from ._torch import SMALL_GRAPH_OPTIONS, fused_adam, torch
 from .data import TrainingData, build_training_data
 from .demos import load_spec_demos
 from .joint_space import build_mlp, mlp_weights
@@ -172,9 +172,12 @@ def _objective(config, tree, modules, mlp, penalty: bool = True):
     return lambda data: independent_loss(modules, data, eps, lam)
 
 
-def _compiled(objective):
+def _compiled(objective, small: bool):
+    """torch.compile of ``objective``; ``small``: its tree's leaves are all learned, on
+    affine nodes (the C++ wrapper, _torch.SMALL_GRAPH_OPTIONS)."""
     try:
-        return torch.compile(objective, dynamic=False, options=COMPILE_OPTIONS)
+        return torch.compile(objective, dynamic=False,
+                             options=SMALL_GRAPH_OPTIONS if small else None)
     except Exception as exc:  # torch.compile is unavailable on this platform or Python
         raise TreespecError(f"train.compile: torch.compile is unavailable here ({exc}); "
                             "set compile: false") from None
@@ -391,7 +394,8 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     if schedule is not None and state.schedule:
         schedule.load_state_dict(state.schedule)
     training = _objective(config, tree, modules, mlp)
-    step_objective = _compiled(training) if config.compile else training
+    step_objective = _compiled(training, _rollable(tree, data, names)) if config.compile \
+        else training
     objective = _objective(config, tree, modules, mlp, penalty=False)  # validation
     # without held-out states the best epoch is the one of the lowest training loss (the
     # mean over its batches, already computed; not a second pass over every state)
@@ -423,6 +427,15 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     return TrainResult(config.mode, weights_path, state.history, state.best_epoch,
                        time.perf_counter() - t_start, len(data), initial, state.lrs,
                        rollout_history, state.snapshots, error, seed=config.seed)
+
+
+def _rollable(tree, data, names) -> bool:
+    """Whether the rollout phase can roll ``tree`` out in torch (rollout_phase.check_tree)."""
+    try:
+        rollout_phase.check_tree(tree, data, names)
+    except TreespecError:
+        return False
+    return bool(names)
 
 
 def _rollout_error(config, tree, data, names, weights: Weights) -> float | None:
