@@ -302,11 +302,11 @@ REPORT_REFERENCE = "bench_lasa_reference"
 
 
 def reference_table(results) -> str:
-    """One row per shape (means over the seeds of its ``end_to_end`` rows, the DTW/N's
+    """One row per shape (means over the runs of its ``end_to_end`` rows, the DTW/N's
     spread as min-max), the reference's figures beside treespec's where they exist."""
-    head = ("| shape | treespec DTW/N | reference DTW/N | ratio | DTW/N min-max over seeds | "
+    head = ("| shape | treespec DTW/N | reference DTW/N | ratio | DTW/N min-max over runs | "
             "swept area (ref.) | velocity RMSE (ref.) | final distance (ref.) | "
-            "> 0.01 at 1x (ref.) | > 0.01 at 1.25x | train s | seeds |")
+            "> 0.01 at 1x (ref.) | > 0.01 at 1.25x | train s | runs |")
     lines = [head, "|" + "---|" * 12]
     ratios = []
     by_shape: dict[str, list[dict]] = {}
@@ -354,6 +354,30 @@ def _rollout_text(steps: int | None = None) -> str:
             f"at {t.rollout_lr}; docs/learning.md#rollout-matching)")
 
 
+def _seeds_text() -> str:
+    k = models(["end_to_end"])["end_to_end"].source.spec.train.seeds
+    if k == 1:
+        return "one seed per run (base seeds 0, 1, 2, ...)"
+    return (f"each run trains {k} seeds side by side and keeps the one whose rollouts from "
+            f"the demonstrations' starts stay closest (docs/learning.md#seeds; base seeds "
+            f"0, {k}, {2 * k}, ...)")
+
+
+def _threads_text() -> str:
+    """The torch threads a training used: the seeds' processes share the cores."""
+    import torch
+
+    from treespec.learn.seeds import _workers
+    from treespec.learn.train import TrainConfig
+
+    spec = models(["end_to_end"])["end_to_end"].source.spec
+    n = _workers(TrainConfig.from_spec(spec), spec.train.seeds)
+    if n == 1:
+        return f"torch with {torch.get_num_threads()} threads"
+    return (f"{n} processes with {max(1, torch.get_num_threads() // n)} torch thread(s) "
+            "each, one per seed")
+
+
 def write_reference(results, seconds, epochs, out: Path = ROOT / "docs", merge: bool = False,
                     command: str = "", rollout: int | None = None) -> Path:
     """The reference protocol's table into ``out``/results-lasa.md (its own marked block;
@@ -363,18 +387,17 @@ def write_reference(results, seconds, epochs, out: Path = ROOT / "docs", merge: 
     if merge and store.exists():
         clean = _merge(json.loads(store.read_text()), clean)
     store.write_text(json.dumps(clean, indent=1) + "\n")
-    import torch
-
     command = command or f"python benchmarks/bench_lasa.py --protocol reference --epochs {epochs}"
     block = f"""`{command}` on {platform.machine()}, {os.cpu_count()} cores
-(torch with {torch.get_num_threads()} threads), {time.strftime('%Y-%m-%d')}, load average
+({_threads_text()}), {time.strftime('%Y-%m-%d')}, load average
 {os.getloadavg()[0]:.1f}; {seconds / 60:.1f} min for this run.
 The reference protocol (treespec.apps.lasa, `protocol="reference"`): the data as
 Euclideanizing Flows prepares them (235 points per demonstration, each axis min-max scaled
 into [-0.5, 0.5], the goal where they end), Euler rollouts at the data's step from each
 demonstration's first point, DTW divided by the number of points. treespec: the
 `end_to_end` learned leaf of tasks/lasa.yaml with its goal at the shape's, {epochs} epochs
-{_rollout_text(rollout)}, each row the mean over its seeds. The reference: its
+{_rollout_text(rollout)}; {_seeds_text()}; each row the mean over its runs (a run's
+seconds: the whole training, every seed). The reference: its
 code's defaults stopped at {REFERENCE_SECONDS:.0f} s (about 2,500 epochs), measured on these
 machines (issue 16).
 "> 0.01" columns count rollouts (of 7 per seed) farther than {GOAL_TOLERANCE} from the goal

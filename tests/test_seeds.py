@@ -113,3 +113,30 @@ def test_the_goal_latent_given_or_computed_is_the_same():
         assert (latent[1] is None) == (form == "cholesky")
         for a, b in zip(module(z, goal), module(z, goal, latent), strict=True):
             np.testing.assert_array_equal(a.detach().numpy(), b.detach().numpy())
+
+
+def test_a_seed_that_fails_is_listed_and_every_failure_is_an_error(tmp_path):
+    """A diverging seed does not end the run while another finishes; all diverging is one
+    located error."""
+    from treespec.learn import seeds as seeds_module
+
+    path, _ = spiral_demos(tmp_path / "demos.npz")
+    tree = tree_from_text(SPIRAL)
+    real = seeds_module._train_one
+
+    def flaky(tree, data, out, config):
+        if config.seed == 0:
+            raise TreespecError("training diverged at epoch 1 (loss nan)")
+        return real(tree, data, out, config)
+
+    seeds_module._train_one = flaky
+    try:
+        result = train(tree, path, tmp_path / "out", _config(tree, seeds=2, workers=1))
+    finally:
+        seeds_module._train_one = real
+    rows = _rows(tmp_path / "out" / "seeds.csv")
+    assert rows[0]["failed"].startswith("training diverged") and rows[0]["chosen"] == "0"
+    assert rows[1]["chosen"] == "1" and result.seed == 1
+    assert [c[0] for c in result.candidates] == [1]
+    with pytest.raises(TreespecError, match="every seed failed"):
+        train(tree, path, tmp_path / "bad", _config(tree, seeds=2, workers=1, lr=1e6))

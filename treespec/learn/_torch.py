@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 from ..errors import TreespecError
 
 try:
@@ -24,4 +27,4 @@ def fused_adam(params, **options):
 # calling each kernel from Python cost about a tenth of them (LASA: epoch step 0.91x,
 # rollout step 0.89x); for a Panda tree with hand-designed leaves the C++ wrapper took gcc
 # minutes to compile, so those keep the Python wrapper.
-SMALL_GRAPH_OPTIONS = {"cpp_wrapper": True}
+SMALL_GRAPH_OPTIONS: dict[str, str | int | bool | Callable[..., Any]] = {"cpp_wrapper": True}

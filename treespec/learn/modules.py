@@ -160,7 +160,7 @@ class CholeskyMetric(nn.Module):
         L = self.factor(w)
         if w_goal is None and goal_factor is None:
             return L @ L.transpose(-1, -2)
-        Lg = self.factor(w_goal) if goal_factor is None else goal_factor
+        Lg = goal_factor if goal_factor is not None else self.factor(w_goal)  # type: ignore[arg-type]
         Bm = L - Lg
         a = (Lg**2).sum((-1, -2)) / self.n
         eye = torch.eye(self.n, dtype=w.dtype, device=w.device)

@@ -28,6 +28,7 @@ import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 from pathlib import Path
 
@@ -55,7 +56,8 @@ def _pool(processes: int, threads: int) -> ProcessPoolExecutor:
         pool = ProcessPoolExecutor(processes, multiprocessing.get_context("spawn"),
                                    initializer=_init_worker, initargs=(threads,))
         main = sys.modules["__main__"]
-        saved = {k: main.__dict__[k] for k in ("__file__", "__spec__") if k in main.__dict__}
+        saved: dict[str, object] = {k: main.__dict__[k] for k in ("__file__", "__spec__")
+                                    if k in main.__dict__}
         try:
             main.__dict__.pop("__file__", None)
             main.__spec__ = None
@@ -109,6 +111,8 @@ def train_seeds(tree, demos_path, out, config, data=None):
         raise TreespecError("selecting among snapshots (--select-starts) trains one seed; "
                             f"this spec trains {config.seeds} (train.seeds): set seeds: 1")
     if data is None:
+        if demos_path is None:
+            raise TreespecError("train: no demonstrations (neither a file nor data)")
         data = build_training_data(tree, load_spec_demos(tree, demos_path))
     from .train import _clear_outputs
 
@@ -127,18 +131,32 @@ def train_seeds(tree, demos_path, out, config, data=None):
             pool = _pool(workers - 1, threads)
             futures = {i: pool.submit(_train_one, tree, data, dirs[i], configs[i])
                        for i in range(len(seeds)) if i not in mine}
-        results = {}
+        results: dict = {}  # index -> TrainResult, or the TreespecError that ended it
         before = torch.get_num_threads()
         torch.set_num_threads(threads)
         try:
             for i in mine:
-                results[i] = _train_one(tree, data, dirs[i], configs[i])
+                try:
+                    results[i] = _train_one(tree, data, dirs[i], configs[i])
+                except TreespecError as exc:  # this seed diverged: the others may not
+                    results[i] = exc
         finally:
             torch.set_num_threads(before)
         for i, future in futures.items():
-            results[i] = future.result()
-        ranked = sorted(results, key=lambda i: (*_score(results[i]), seeds[i]))
-        best = ranked[0]
+            try:
+                results[i] = future.result()
+            except TreespecError as exc:
+                results[i] = exc
+            except BrokenProcessPool:
+                _POOLS.pop((workers - 1, threads), None)
+                raise TreespecError(f"train.seeds: the worker process training seed "
+                                    f"{seeds[i]} ended abruptly (out of memory?); try "
+                                    "--workers 1 (the seeds one after another)") from None
+        done = [i for i in sorted(results) if not isinstance(results[i], Exception)]
+        if not done:
+            raise TreespecError(f"train.seeds: every seed failed; seed {seeds[0]}: "
+                                f"{results[0]}")
+        best = min(done, key=lambda i: (*_score(results[i]), seeds[i]))
         for path in dirs[best].iterdir():
             if path.is_file():
                 os.replace(path, out / path.name)
@@ -148,17 +166,20 @@ def train_seeds(tree, demos_path, out, config, data=None):
                    seconds=time.perf_counter() - t0,
                    candidates=[(seeds[i], results[i].rollout_error,
                                 results[i].best_validation, results[i].seconds)
-                               for i in range(len(seeds))])
+                               for i in done])
 
 
 def _write_candidates(path: Path, seeds, results, best: int) -> None:
     tmp = path.with_name(f".{path.name}.part")
     with tmp.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["seed", "rollout_error", "best_validation", "seconds", "chosen"])
+        w.writerow(["seed", "rollout_error", "best_validation", "seconds", "chosen", "failed"])
         for i, s in enumerate(seeds):
             r = results[i]
+            if isinstance(r, Exception):
+                w.writerow([s, "", "", "", 0, str(r)])
+                continue
             w.writerow([s, "" if r.rollout_error is None else r.rollout_error,
-                        r.best_validation, r.seconds, int(i == best)])
+                        r.best_validation, r.seconds, int(i == best), ""])
     os.replace(tmp, path)
 

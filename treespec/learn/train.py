@@ -336,7 +336,7 @@ def _write_run(out: Path, state: _State, config, status: str,
     os.replace(tmp, out / "run.json")
 
 
-def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | None = None,
+def train(tree, demos_path: str | Path | None, out: str | Path, config: TrainConfig | None = None,
           data: TrainingData | None = None, resume: bool = False) -> TrainResult:
     """Train ``tree``'s learned leaves (or the joint-space MLP) and write ``out``/weights.
 
@@ -363,6 +363,8 @@ def train(tree, demos_path: str | Path, out: str | Path, config: TrainConfig | N
     device = _device(config.device)
     names = _learned(tree, config)
     if data is None:
+        if demos_path is None:
+            raise TreespecError("train: no demonstrations (neither a file nor data)")
         data = build_training_data(tree, load_spec_demos(tree, demos_path))
     data = data.to(device)
     train_idx, val_idx = _split(len(data), config.validation, rng)  # before a resumed state
