@@ -124,10 +124,10 @@ def test_a_seed_that_fails_is_listed_and_every_failure_is_an_error(tmp_path):
     tree = tree_from_text(SPIRAL)
     real = seeds_module._train_one
 
-    def flaky(tree, data, out, config):
+    def flaky(train, tree, data, out, config):
         if config.seed == 0:
             raise TreespecError("training diverged at epoch 1 (loss nan)")
-        return real(tree, data, out, config)
+        return real(train, tree, data, out, config)
 
     seeds_module._train_one = flaky
     try:

@@ -80,11 +80,10 @@ def _close_pools() -> None:
     _POOLS.clear()
 
 
-def _train_one(tree, data, out: Path, config):
-    """One candidate (runs in a worker or here): its TrainResult without the snapshots
-    (weights reach the caller as files only)."""
-    from .train import train
-
+def _train_one(train, tree, data, out: Path, config):
+    """One candidate through ``train`` (learn.train.train, which hands itself over: this
+    module imports nothing of it), in a worker or here: its TrainResult without the
+    snapshots (weights reach the caller as files only)."""
     result = train(tree, None, out, config, data=data)
     return replace(result, snapshots=[])
 
@@ -102,8 +101,9 @@ def _score(result) -> tuple[float, float]:
     return (error if error is not None else float("inf"), result.best_validation)
 
 
-def train_seeds(tree, demos_path, out, config, data=None):
-    """Train ``config.seeds`` candidates (seeds ``config.seed`` + 0, 1, ...), copy the
+def train_seeds(train, clear, tree, demos_path, out, config, data=None):
+    """Train ``config.seeds`` candidates (seeds ``config.seed`` + 0, 1, ...) with ``train``
+    (learn.train.train; ``clear`` removes an earlier run's files from ``out``), copy the
     chosen one's files into ``out`` and list every candidate in ``out``/seeds.csv; the
     chosen TrainResult, its ``candidates`` set and ``seconds`` the whole run's."""
     t0 = time.perf_counter()
@@ -114,11 +114,9 @@ def train_seeds(tree, demos_path, out, config, data=None):
         if demos_path is None:
             raise TreespecError("train: no demonstrations (neither a file nor data)")
         data = build_training_data(tree, load_spec_demos(tree, demos_path))
-    from .train import _clear_outputs
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    _clear_outputs(out)
+    clear(out)
     seeds = [config.seed + i for i in range(config.seeds)]
     configs = [replace(config, seed=s, seeds=1, progress=False, workers=None) for s in seeds]
     workers = _workers(config, len(seeds))
@@ -129,7 +127,8 @@ def train_seeds(tree, demos_path, out, config, data=None):
         futures = {}
         if workers > 1:
             pool = _pool(workers - 1, threads)
-            futures = {i: pool.submit(_train_one, tree, data, dirs[i], configs[i])
+            futures = {i: pool.submit(_train_one, train, tree, data, dirs[i],
+                                       configs[i])
                        for i in range(len(seeds)) if i not in mine}
         results: dict = {}  # index -> TrainResult, or the TreespecError that ended it
         before = torch.get_num_threads()
@@ -137,7 +136,7 @@ def train_seeds(tree, demos_path, out, config, data=None):
         try:
             for i in mine:
                 try:
-                    results[i] = _train_one(tree, data, dirs[i], configs[i])
+                    results[i] = _train_one(train, tree, data, dirs[i], configs[i])
                 except TreespecError as exc:  # this seed diverged: the others may not
                     results[i] = exc
         finally:

@@ -354,7 +354,7 @@ def train(tree, demos_path: str | Path | None, out: str | Path, config: TrainCon
                                 f"{config.seeds} seeds (train.seeds): set seeds: 1 to resume")
         from .seeds import train_seeds
 
-        return train_seeds(tree, demos_path, out, config, data)
+        return train_seeds(train, _clear_outputs, tree, demos_path, out, config, data)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
