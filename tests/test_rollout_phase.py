@@ -267,3 +267,34 @@ def test_the_compiled_phase_is_one_graph_for_every_window_count():
     assert (compiled[0][0], compiled[1][0]) == (40, 60)
     for (_, c), (_, e) in zip(compiled, eager, strict=True):
         np.testing.assert_allclose(c, e, rtol=1e-8)
+
+
+def test_the_phase_warms_its_learning_rate_up(monkeypatch):
+    """rollout_warmup: the rate rises linearly to rollout_lr over that fraction of the
+    steps, then stays; 0 starts at the full rate."""
+    from treespec.learn import rollout_phase
+    from treespec.learn.rollout_phase import run
+
+    tree = tree_from_text(AFFINE)
+    leaf = tree.leaves["flow"]
+    rng = np.random.default_rng(0)
+    demos = [Demo("d", 0.05 * np.arange(30), rng.normal(size=(30, 2)), np.zeros((30, 2)))]
+    data = build_training_data(tree, demos)
+    rates: list[float] = []
+    real = rollout_phase.fused_adam
+
+    def recording(params, **options):
+        opt = real(params, **options)
+        step = opt.step
+        opt.step = lambda: (rates.append(opt.param_groups[0]["lr"]), step())[1]
+        return opt
+
+    monkeypatch.setattr(rollout_phase, "fused_adam", recording)
+    for warmup, want in ((0.5, [0.25, 0.5, 0.75, 1, 1, 1, 1, 1]), (0.0, [1] * 8)):
+        rates.clear()
+        module = LearnedLeafModule(leaf.spec, leaf.dim, leaf.weights)
+        v = velocity_function({"flow": module}, check_tree(tree, data, ["flow"]), data.goals,
+                              tree.regularization)
+        run(list(module.parameters()), v, windows(data, 0.2), 8, 2e-3, False, lambda: None,
+            warmup)
+        np.testing.assert_allclose(rates, 2e-3 * np.array(want), rtol=1e-12)

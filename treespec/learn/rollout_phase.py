@@ -197,8 +197,9 @@ def rollout_error(velocity: PolicyVelocity, w: Windows) -> float:
 
 
 def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
-        snapshot) -> tuple[object, list[tuple[int, float]]]:
-    """``iterations`` Adam steps on ``params`` against the window loss of ``velocity``;
+        snapshot, warmup: float = 0.0) -> tuple[object, list[tuple[int, float]]]:
+    """``iterations`` Adam steps on ``params`` against the window loss of ``velocity``,
+    the learning rate rising linearly to ``lr`` over the first ``warmup`` fraction of them;
     (``snapshot()`` taken at the lowest loss, [(i, the loss before step i)] with the loss
     of the last weights as its last entry)."""
 
@@ -214,7 +215,12 @@ def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
     # so that torch.compile traces one graph instead of two (the state's gradient is
     # the input gradient the backward pass computes for the later steps anyway)
     train_windows = Windows(w.start.clone().requires_grad_(True), w.target, w.dt, w.weight)
-    opt = fused_adam(params, lr=lr)
+    # Adam's first steps move every weight by about the learning rate, whatever its
+    # gradient: from weights the epochs fitted, the full rate's first steps undid part of
+    # the fit (GShape's window loss rose by half in the first 10 steps and took 20 to get
+    # back); a linear ramp over the first quarter avoids that
+    ramp = max(1.0, warmup * iterations)
+    opt = fused_adam(params, lr=lr * min(1.0, 1.0 / ramp))
     history: list[tuple[int, float]] = []
     best, best_loss = None, float("inf")
     for i in range(iterations + 1):
@@ -234,5 +240,8 @@ def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
             break
         opt.zero_grad()
         loss.backward()
+        for group in opt.param_groups:
+            group["lr"] = lr * min(1.0, (i + 1) / ramp)
         opt.step()
     return best, history
+

@@ -67,6 +67,7 @@ class TrainConfig:
     rollout_horizon: float = _spec("rollout_horizon")
     rollout_steps: int | None = _spec("rollout_steps")
     rollout_lr: float = _spec("rollout_lr")
+    rollout_warmup: float = _spec("rollout_warmup")
     device: str = "cpu"
     lam: dict[str, float] = _spec(SPEC_NAMES["lam"])  # lambda_k by task node
     metric_penalty: float = _spec("metric_penalty")
@@ -480,7 +481,8 @@ def _rollout_phase(config, tree, data, rollout, best_state: Weights, state: _Sta
     velocity = rollout_phase.velocity_function(modules, nodes, data.goals, tree.regularization)
     best, history = rollout_phase.run(
         params, velocity, windows, config.rollout_iterations, config.rollout_lr,
-        config.compile, lambda: _weights_file(tree, config, modules, None, state))
+        config.compile, lambda: _weights_file(tree, config, modules, None, state),
+        config.rollout_warmup)
     _write_csv(out / "rollout.csv", ["iteration", "window_loss", "run"],
                ((i, v, state.run) for i, v in history))
     return best, history

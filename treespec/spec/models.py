@@ -420,6 +420,9 @@ class TrainSpec(Model):
         "the steps; at most a demonstration's length)")
     rollout_lr: Positive = Field(1.0e-3, description="Adam's learning rate in the rollout "
                                  "phase")
+    rollout_warmup: Annotated[float, Field(ge=0, le=1)] = Field(0.25,
+        description="the rollout phase's learning rate rises linearly to rollout_lr over "
+        "this fraction of its steps (0: from the first step)")
     trim: Annotated[float, Field(ge=0, lt=1)] = Field(
         0.0, description="drop each demonstration's first samples, until its joint speed "
         "reaches this fraction of its peak (a velocity policy cannot start from rest)")
