@@ -12,7 +12,8 @@
 # Training: small batches (the number of Adam steps matters more than their size here),
 # the learning rate decaying from 5e-3 to 1e-5 over 150 epochs, and torch.compile
 # (about 3x faster epochs on CPU; see docs/results-lasa.md); then 80 steps of rollout
-# matching on windows of 40 time steps of the data, which take the rollouts closer to the
+# matching on windows of 40 time steps of the data (its rate warmed up over the first
+# quarter, the default), which take the rollouts closer to the
 # shapes than more epochs do (docs/learning.md#rollout-matching). Windows in steps, not
 # seconds: LASA's shapes are recorded at three rates (0.01-0.03 s a step in the reference
 # protocol), and with windows of 0.4 s or 0.8 s 40 steps was the better length at each
