@@ -158,9 +158,11 @@ class CholeskyMetric(nn.Module):
         ``goal_factor``, the goal-isotropic a I + B B^T, B = L(w) - L(w*),
         a = |L(w*)|_F^2 / n."""
         L = self.factor(w)
-        if w_goal is None and goal_factor is None:
-            return L @ L.transpose(-1, -2)
-        Lg = goal_factor if goal_factor is not None else self.factor(w_goal)  # type: ignore[arg-type]
+        if goal_factor is None:
+            if w_goal is None:
+                return L @ L.transpose(-1, -2)
+            goal_factor = self.factor(w_goal)
+        Lg = goal_factor
         Bm = L - Lg
         a = (Lg**2).sum((-1, -2)) / self.n
         eye = torch.eye(self.n, dtype=w.dtype, device=w.device)

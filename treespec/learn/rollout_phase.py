@@ -85,15 +85,30 @@ def check_tree(tree, data: TrainingData, names: list[str]) -> dict[str, AffineNo
     return out
 
 
+def _demonstrations(data: TrainingData, why: str):
+    """(q, t, the row indices of each demonstration in order) of ``data``, in numpy;
+    ``why`` starts the error when it has no times."""
+    if data.t is None:
+        raise TreespecError(f"{why}: the training data has no times")
+    index = np.asarray(data.demo_index)
+    return (data.q.detach().cpu().numpy(), np.asarray(data.t, float),
+            [np.nonzero(index == i)[0] for i in dict.fromkeys(index.tolist())])
+
+
+def _windows(data: TrainingData, starts, targets, dts) -> Windows:
+    """Windows of the lists given, in the data's dtype and device, weighted equally."""
+    def tensor(a):
+        return torch.as_tensor(np.array(a), dtype=data.q.dtype, device=data.q.device)
+
+    return Windows(tensor(starts), tensor(targets), tensor(dts),
+                   tensor([1.0 / len(starts)] * len(starts)))
+
+
 def windows(data: TrainingData, horizon: float, steps: int | None = None) -> Windows:
     """The rollout windows of ``data`` (states in demonstration order, with times): one
     every half window in each demonstration; H = ``steps`` time steps, or (None)
     ``horizon`` over the median time step, at most the longest demonstration's length."""
-    if data.t is None:
-        raise TreespecError("train.rollout_iterations: the training data has no times")
-    q = data.q.detach().cpu().numpy()
-    t, index = np.asarray(data.t, float), np.asarray(data.demo_index)
-    demos = [np.nonzero(index == i)[0] for i in dict.fromkeys(index.tolist())]
+    q, t, demos = _demonstrations(data, "train.rollout_iterations")
     sizes = np.concatenate([np.diff(t[rows]) for rows in demos if len(rows) > 1]) \
         if demos else np.zeros(0)
     sizes = sizes[sizes > 0]
@@ -114,10 +129,7 @@ def windows(data: TrainingData, horizon: float, steps: int | None = None) -> Win
             starts.append(x[s])
             targets.append(x[s + 1:s + H + 1])
             dts.append(dt[s:s + H])
-    weight = [1.0 / len(starts)] * len(starts)
-    dtype, device = data.q.dtype, data.q.device
-    tensor = lambda a: torch.as_tensor(np.array(a), dtype=dtype, device=device)  # noqa: E731
-    return Windows(tensor(starts), tensor(targets), tensor(dts), tensor(weight))
+    return _windows(data, starts, targets, dts)
 
 
 class PolicyVelocity:
@@ -163,12 +175,8 @@ def window_loss(step, w: Windows, latents: dict | None = None) -> torch.Tensor:
 def demonstration_windows(data: TrainingData) -> Windows:
     """One window per demonstration: from its first state over all its time steps (the
     shorter ones held at their last state up to the longest's length)."""
-    if data.t is None:
-        raise TreespecError("the rollout error needs the demonstrations' times")
-    q = data.q.detach().cpu().numpy()
-    t, index = np.asarray(data.t, float), np.asarray(data.demo_index)
-    demos = [rows for rows in (np.nonzero(index == i)[0]
-                               for i in dict.fromkeys(index.tolist())) if len(rows) > 1]
+    q, t, demos = _demonstrations(data, "the rollout error")
+    demos = [rows for rows in demos if len(rows) > 1]
     if not demos:
         raise TreespecError("the rollout error needs demonstrations of two states or more")
     H = max(len(rows) for rows in demos) - 1
@@ -178,22 +186,25 @@ def demonstration_windows(data: TrainingData) -> Windows:
         dt = np.diff(t[rows])
         targets.append(np.concatenate([q[rows[1:]], np.repeat(q[rows[-1:]], pad, 0)]))
         dts.append(np.concatenate([dt, np.full(pad, dt[-1])]))
-    dtype, device = data.q.dtype, data.q.device
-    tensor = lambda a: torch.as_tensor(np.array(a), dtype=dtype, device=device)  # noqa: E731
-    return Windows(tensor([q[rows[0]] for rows in demos]), tensor(targets), tensor(dts),
-                   tensor([1.0 / len(demos)] * len(demos)))
+    return _windows(data, [q[rows[0]] for rows in demos], targets, dts)
+
+
+def euler_step(velocity: PolicyVelocity):
+    """(x, dt, latents) -> x + dt v(x): one Euler step of ``velocity``, the step
+    :func:`window_loss` takes."""
+
+    def step(x, dt, latents):
+        return x + dt[:, None] * velocity(x, latents)
+
+    return step
 
 
 def rollout_error(velocity: PolicyVelocity, w: Windows) -> float:
     """The window loss of ``velocity`` over ``w`` (no gradient): with
     :func:`demonstration_windows`, how far the whole rollouts from the demonstrations'
     starts stray from them (mean squared distance at the same times)."""
-
-    def step(x, dt, latents):
-        return x + dt[:, None] * velocity(x, latents)
-
     with torch.no_grad():
-        return float(window_loss(step, w, velocity.latents()))
+        return float(window_loss(euler_step(velocity), w, velocity.latents()))
 
 
 def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
@@ -202,10 +213,7 @@ def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
     the learning rate rising linearly to ``lr`` over the first ``warmup`` fraction of them;
     (``snapshot()`` taken at the lowest loss, [(i, the loss before step i)] with the loss
     of the last weights as its last entry)."""
-
-    def step(x, dt, latents):
-        return x + dt[:, None] * velocity(x, latents)
-
+    step = euler_step(velocity)
     # the number of windows varies with the data: compiled with symbolic sizes, one graph
     # serves every data set of the same dimension (as fast per step as a graph for one
     # size, measured on LASA; a graph per window count cost a compile of about a minute
@@ -219,8 +227,8 @@ def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
     # gradient: from weights the epochs fitted, the full rate's first steps undid part of
     # the fit (GShape's window loss rose by half in the first 10 steps and took 20 to get
     # back); a linear ramp over the first quarter avoids that
-    ramp = max(1.0, warmup * iterations)
-    opt = fused_adam(params, lr=lr * min(1.0, 1.0 / ramp))
+    ramp = max(1.0, warmup * iterations)  # each step's rate is set before it
+    opt = fused_adam(params, lr=lr)
     history: list[tuple[int, float]] = []
     best, best_loss = None, float("inf")
     for i in range(iterations + 1):
@@ -244,4 +252,3 @@ def run(params, velocity, w: Windows, iterations: int, lr: float, compile: bool,
             group["lr"] = lr * min(1.0, (i + 1) / ramp)
         opt.step()
     return best, history
-

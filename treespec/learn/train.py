@@ -396,14 +396,16 @@ def train(tree, demos_path: str | Path | None, out: str | Path, config: TrainCon
         group["lr"] = lr
     if schedule is not None and state.schedule:
         schedule.load_state_dict(state.schedule)
+    # the rollout phase's node maps (its tree is refused here when it cannot be rolled
+    # out), else those of any tree that can be rolled out in torch (None: it cannot)
+    rollout = _rollout_setup(config, tree, data, names)
+    nodes = rollout[0] if rollout is not None else _torch_nodes(config, tree, data, names)
     training = _objective(config, tree, modules, mlp)
-    step_objective = _compiled(training, _rollable(tree, data, names)) if config.compile \
-        else training
+    step_objective = _compiled(training, nodes is not None) if config.compile else training
     objective = _objective(config, tree, modules, mlp, penalty=False)  # validation
     # without held-out states the best epoch is the one of the lowest training loss (the
     # mean over its batches, already computed; not a second pass over every state)
     val_data = data.subset(torch.as_tensor(val_idx)) if len(val_idx) else None
-    rollout = _rollout_setup(config, tree, data, names)
     with torch.no_grad():
         initial = float(objective(data if val_data is None else val_data))
     if best_state is None:
@@ -425,36 +427,43 @@ def train(tree, demos_path: str | Path | None, out: str | Path, config: TrainCon
     weights_path = save_weights(out / "weights.safetensors", best_state)
     _write_curve(out, state.history, state.lrs, state.run)
     (out / "checkpoint.safetensors").unlink(missing_ok=True)
-    error = _rollout_error(config, tree, data, names, best_state)
+    error = _rollout_error(tree, data, nodes, best_state)
     _write_run(out, state, config, "complete", error)
     return TrainResult(config.mode, weights_path, state.history, state.best_epoch,
                        time.perf_counter() - t_start, len(data), initial, state.lrs,
                        rollout_history, state.snapshots, error, seed=config.seed)
 
 
-def _rollable(tree, data, names) -> bool:
-    """Whether the rollout phase can roll ``tree`` out in torch (rollout_phase.check_tree)."""
-    try:
-        rollout_phase.check_tree(tree, data, names)
-    except TreespecError:
-        return False
-    return bool(names)
-
-
-def _rollout_error(config, tree, data, names, weights: Weights) -> float | None:
-    """rollout_phase.rollout_error of ``weights`` from the demonstrations' starts (inf where
-    a rollout leaves the finite numbers); None for the joint-space MLP, data without
-    times, and trees the rollout phase cannot roll out in torch."""
-    if config.mode == "joint_space" or data.t is None:
+def _torch_nodes(config, tree, data, names):
+    """The learned leaves' affine node maps (rollout_phase.check_tree) when the whole policy
+    can be evaluated in torch at any state; None for the joint-space MLP and trees the
+    rollout phase would refuse."""
+    if config.mode == "joint_space" or not names:
         return None
     try:
-        nodes = rollout_phase.check_tree(tree, data, names)
+        return rollout_phase.check_tree(tree, data, names)
+    except TreespecError:
+        return None
+
+
+def _modules(tree, weights: Weights, names, device) -> dict:
+    """Fresh LearnedLeafModules of the leaves ``names`` holding ``weights``."""
+    return {k: LearnedLeafModule(tree.leaves[k].spec, tree.leaves[k].dim,
+                                 weights.leaf(k)).to(device) for k in names}
+
+
+def _rollout_error(tree, data, nodes, weights: Weights) -> float | None:
+    """rollout_phase.rollout_error of ``weights`` from the demonstrations' starts (inf where
+    a rollout leaves the finite numbers); None without ``nodes`` (:func:`_torch_nodes`) or
+    without the demonstrations' times."""
+    if nodes is None:
+        return None
+    try:
         windows = rollout_phase.demonstration_windows(data)
     except TreespecError:
         return None
-    modules = {k: LearnedLeafModule(tree.leaves[k].spec, tree.leaves[k].dim,
-                                    weights.leaf(k)).to(data.q.device) for k in nodes}
-    velocity = rollout_phase.velocity_function(modules, nodes, data.goals, tree.regularization)
+    velocity = rollout_phase.velocity_function(_modules(tree, weights, nodes, data.q.device),
+                                               nodes, data.goals, tree.regularization)
     with np.errstate(all="ignore"):
         error = rollout_phase.rollout_error(velocity, windows)
     return error if np.isfinite(error) else float("inf")
@@ -474,9 +483,7 @@ def _rollout_phase(config, tree, data, rollout, best_state: Weights, state: _Sta
     """The rollout phase from the best-validation weights: (the best weights it saw, its
     loss history), the history also in ``out``/rollout.csv."""
     nodes, windows = rollout
-    device = data.q.device
-    modules = {k: LearnedLeafModule(tree.leaves[k].spec, tree.leaves[k].dim,
-                                    best_state.leaf(k)).to(device) for k in nodes}
+    modules = _modules(tree, best_state, nodes, data.q.device)
     params = [p for m in modules.values() for p in m.parameters() if p.requires_grad]
     velocity = rollout_phase.velocity_function(modules, nodes, data.goals, tree.regularization)
     best, history = rollout_phase.run(
