@@ -41,3 +41,4 @@ train:
   rollout_steps: 40
   rollout_lr: 1.0e-3
   seeds: 2
+  precision: float32

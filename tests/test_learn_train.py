@@ -208,18 +208,23 @@ def test_trained_potential_never_increases(spiral):
         assert np.diff(phi).max() <= 1e-9
 
 
-@pytest.fixture(scope="module")
-def panda(tmp_path_factory):
-    """Demonstrations from the hand-designed Panda example, learned by another tree."""
-    tmp = tmp_path_factory.mktemp("panda")
+def panda_demos(path):
+    """(the file, the starts) of five rollouts of the hand-designed Panda example."""
     teacher = load(ROOT / "examples" / "panda_reach.yaml").compile()
     rest = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
     rng = np.random.default_rng(0)
     Q0 = rest + rng.uniform(-0.3, 0.3, size=(5, 7))
     traj = rollout(teacher, Q0, 3.0, 0.03)
     t = np.arange(traj.shape[0]) * 0.03
-    path = save_demos_npz(tmp / "demos.npz", teacher.joint_names,
-                          [(t, traj[:, i]) for i in range(5)])
+    return save_demos_npz(path, teacher.joint_names,
+                          [(t, traj[:, i]) for i in range(5)]), Q0
+
+
+@pytest.fixture(scope="module")
+def panda(tmp_path_factory):
+    """Demonstrations from the hand-designed Panda example, learned by another tree."""
+    tmp = tmp_path_factory.mktemp("panda")
+    path, Q0 = panda_demos(tmp / "demos.npz")
     tree = tree_from_text(PANDA)
     result = train(tree, path, tmp / "out", TrainConfig.from_spec(tree.source.spec,
                                                                   progress=False))

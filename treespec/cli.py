@@ -185,6 +185,9 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_che
               help="end_to_end: Adam steps of the rollout-matching phase after the epochs "
               "(0: none; default the spec's train.rollout_iterations)")
 @click.option("--single-link", default=None, help="the learned leaf of single_link mode")
+@click.option("--precision", type=click.Choice(["float64", "float32"]), default=None,
+              help="the type the training computes in; the weights are float64 either way "
+              "(default the spec's train.precision)")
 @click.option("--compile/--no-compile", "compile_", default=None,
               help="torch.compile the loss (default: the spec's train.compile)")
 @click.option("--device", default="cpu", show_default=True, help="cpu, or cuda[:N] when available")
@@ -199,7 +202,7 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_che
 @reports_errors
 def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, batch_size, lr,
           lr_schedule, weight_decay, metric_penalty, seed, seeds, workers, rollout_iterations,
-          single_link, compile_, device,
+          single_link, precision, compile_, device,
           resume, select_starts, select_duration, select_tolerance) -> None:
     """Train SPEC's learned leaves on demonstrations; write OUT/weights.safetensors."""
     from .policy.compiled import load
@@ -213,7 +216,8 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
                                    weight_decay=weight_decay, metric_penalty=metric_penalty,
                                    seed=seed, seeds=seeds, workers=workers,
                                    rollout_iterations=rollout_iterations,
-                                   single_link=single_link, compile=compile_, device=device)
+                                   single_link=single_link, precision=precision,
+                                   compile=compile_, device=device)
     starts = None
     if select_starts is not None:
         from .apps.evaluate import parse_starts

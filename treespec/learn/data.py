@@ -33,11 +33,15 @@ class TrainingData:
     def __len__(self) -> int:
         return self.q.shape[0]
 
-    def to(self, device) -> TrainingData:
-        move = {k: {n: v.to(device) for n, v in d.items()} for k, d in
-                (("z", self.z), ("J", self.J), ("goals", self.goals))}
-        return TrainingData(self.q.to(device), self.qd.to(device), self.M_fixed.to(device),
-                            self.p_fixed.to(device), move["z"], move["J"], move["goals"],
+    def to(self, device, dtype: torch.dtype | None = None) -> TrainingData:
+        """The same data on ``device`` (and in ``dtype``, where given)."""
+        def move(v):
+            return v.to(device, dtype)
+
+        moved = {k: {n: move(v) for n, v in d.items()} for k, d in
+                 (("z", self.z), ("J", self.J), ("goals", self.goals))}
+        return TrainingData(move(self.q), move(self.qd), move(self.M_fixed),
+                            move(self.p_fixed), moved["z"], moved["J"], moved["goals"],
                             self.demo_index, self.t)
 
     def subset(self, idx) -> TrainingData:

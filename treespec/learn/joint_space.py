@@ -32,8 +32,8 @@ def mlp_weights(mlp) -> dict[str, np.ndarray]:
     linear = [m for m in mlp if hasattr(m, "weight")]
     out = {}
     for i, m in enumerate(linear):
-        out[f"mlp.W{i}"] = m.weight.detach().cpu().numpy().copy()
-        out[f"mlp.b{i}"] = m.bias.detach().cpu().numpy().copy()
+        out[f"mlp.W{i}"] = m.weight.detach().cpu().numpy().astype(np.float64)  # a copy
+        out[f"mlp.b{i}"] = m.bias.detach().cpu().numpy().astype(np.float64)
     return out
 
 

@@ -217,13 +217,17 @@ class LearnedLeafModule(nn.Module):
         return torch.linalg.solve(M, p[:, :, None])[:, :, 0]
 
     def weights(self) -> dict[str, np.ndarray]:
-        """All arrays under their layout names (inverse of the constructor)."""
+        """All arrays under their layout names (inverse of the constructor), in float64
+        whatever the module's dtype."""
+        def array(v):
+            return v.detach().cpu().numpy().astype(np.float64)  # a copy
+
         out = {}
         for k, v in self.chain.params.items():
             m, name = k.split("_", 1)
-            out[f"chain.{m}.{name}"] = v.detach().cpu().numpy().copy()
+            out[f"chain.{m}.{name}"] = array(v)
         for k, v in self.metric.params.items():
-            out[f"metric.{k}"] = v.detach().cpu().numpy().copy()
+            out[f"metric.{k}"] = array(v)
         if self.log_length is not None:
-            out["potential.log_length"] = self.log_length.detach().cpu().numpy().copy()
+            out["potential.log_length"] = array(self.log_length)
         return out

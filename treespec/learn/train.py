@@ -38,6 +38,9 @@ MODES = ("end_to_end", "independent", "single_link", "joint_space")
 SPEC_NAMES = {"lam": "weights"}  # TrainConfig field -> TrainSpec field, where they differ
 
 
+PRECISIONS = {"float64": torch.float64, "float32": torch.float32}
+
+
 def _spec(name: str):
     """The default of the spec's ``train.<name>`` (TrainSpec): the one source of the
     training defaults, for YAML and the command line alike."""
@@ -68,6 +71,7 @@ class TrainConfig:
     rollout_steps: int | None = _spec("rollout_steps")
     rollout_lr: float = _spec("rollout_lr")
     rollout_warmup: float = _spec("rollout_warmup")
+    precision: str = _spec("precision")
     device: str = "cpu"
     lam: dict[str, float] = _spec(SPEC_NAMES["lam"])  # lambda_k by task node
     metric_penalty: float = _spec("metric_penalty")
@@ -367,7 +371,10 @@ def train(tree, demos_path: str | Path | None, out: str | Path, config: TrainCon
         if demos_path is None:
             raise TreespecError("train: no demonstrations (neither a file nor data)")
         data = build_training_data(tree, load_spec_demos(tree, demos_path))
-    data = data.to(device)
+    # the checks and the rollout error in float64 (the policy's own type); the epochs and
+    # the rollout phase in the training's
+    exact = data.to(device)
+    data = exact.to(device, PRECISIONS[config.precision])
     train_idx, val_idx = _split(len(data), config.validation, rng)  # before a resumed state
     key = weights_key(tree)
     state = _State(f"{time.strftime('%Y%m%dT%H%M%S')}-{uuid.uuid4().hex[:8]}", key)
@@ -380,9 +387,10 @@ def train(tree, demos_path: str | Path | None, out: str | Path, config: TrainCon
         _clear_outputs(out)
     init = {k: {a[len(k) + 1:]: v for a, v in current.items() if a.startswith(k + ".")}
             or tree.leaves[k].weights for k in names}
+    dtype = data.q.dtype
     modules = {k: LearnedLeafModule(tree.leaves[k].spec, tree.leaves[k].dim,
-                                    init[k]).to(device) for k in names}
-    mlp = build_mlp(tree.robot.dof, config.hidden, config.seed).to(device) \
+                                    init[k]).to(device, dtype) for k in names}
+    mlp = build_mlp(tree.robot.dof, config.hidden, config.seed).to(device, dtype) \
         if config.mode == "joint_space" else None
     if mlp is not None and current:
         _load_mlp(mlp, current)
@@ -398,8 +406,8 @@ def train(tree, demos_path: str | Path | None, out: str | Path, config: TrainCon
         schedule.load_state_dict(state.schedule)
     # the rollout phase's node maps (its tree is refused here when it cannot be rolled
     # out), else those of any tree that can be rolled out in torch (None: it cannot)
-    rollout = _rollout_setup(config, tree, data, names)
-    nodes = rollout[0] if rollout is not None else _torch_nodes(config, tree, data, names)
+    rollout = _rollout_setup(config, tree, exact, data, names)
+    nodes = rollout[0] if rollout is not None else _torch_nodes(config, tree, exact, names)
     training = _objective(config, tree, modules, mlp)
     step_objective = _compiled(training, nodes is not None) if config.compile else training
     objective = _objective(config, tree, modules, mlp, penalty=False)  # validation
@@ -427,7 +435,7 @@ def train(tree, demos_path: str | Path | None, out: str | Path, config: TrainCon
     weights_path = save_weights(out / "weights.safetensors", best_state)
     _write_curve(out, state.history, state.lrs, state.run)
     (out / "checkpoint.safetensors").unlink(missing_ok=True)
-    error = _rollout_error(tree, data, nodes, best_state)
+    error = _rollout_error(tree, exact, nodes, best_state)
     _write_run(out, state, config, "complete", error)
     return TrainResult(config.mode, weights_path, state.history, state.best_epoch,
                        time.perf_counter() - t_start, len(data), initial, state.lrs,
@@ -446,10 +454,12 @@ def _torch_nodes(config, tree, data, names):
         return None
 
 
-def _modules(tree, weights: Weights, names, device) -> dict:
-    """Fresh LearnedLeafModules of the leaves ``names`` holding ``weights``."""
+def _modules(tree, weights: Weights, names, data: TrainingData) -> dict:
+    """Fresh LearnedLeafModules of the leaves ``names`` holding ``weights``, on the device
+    and in the dtype of ``data``."""
     return {k: LearnedLeafModule(tree.leaves[k].spec, tree.leaves[k].dim,
-                                 weights.leaf(k)).to(device) for k in names}
+                                 weights.leaf(k)).to(data.q.device, data.q.dtype)
+            for k in names}
 
 
 def _rollout_error(tree, data, nodes, weights: Weights) -> float | None:
@@ -462,19 +472,20 @@ def _rollout_error(tree, data, nodes, weights: Weights) -> float | None:
         windows = rollout_phase.demonstration_windows(data)
     except TreespecError:
         return None
-    velocity = rollout_phase.velocity_function(_modules(tree, weights, nodes, data.q.device),
+    velocity = rollout_phase.velocity_function(_modules(tree, weights, nodes, data),
                                                nodes, data.goals, tree.regularization)
     with np.errstate(all="ignore"):
         error = rollout_phase.rollout_error(velocity, windows)
     return error if np.isfinite(error) else float("inf")
 
 
-def _rollout_setup(config, tree, data, names):
+def _rollout_setup(config, tree, exact: TrainingData, data: TrainingData, names):
     """(the learned leaves' affine node maps, the windows) of the rollout phase, checked
-    before the epochs; None without one."""
+    before the epochs on the float64 data ``exact``, the windows in the training's
+    ``data``; None without one."""
     if config.mode != "end_to_end" or config.rollout_iterations == 0:
         return None
-    return rollout_phase.check_tree(tree, data, names), \
+    return rollout_phase.check_tree(tree, exact, names), \
         rollout_phase.windows(data, config.rollout_horizon, config.rollout_steps)
 
 
@@ -483,7 +494,9 @@ def _rollout_phase(config, tree, data, rollout, best_state: Weights, state: _Sta
     """The rollout phase from the best-validation weights: (the best weights it saw, its
     loss history), the history also in ``out``/rollout.csv."""
     nodes, windows = rollout
-    modules = _modules(tree, best_state, nodes, data.q.device)
+    modules = _modules(tree, best_state, nodes, data)
+    nodes = {k: rollout_phase.AffineNode(n.A.to(data.q.dtype), n.c.to(data.q.dtype))
+             for k, n in nodes.items()}
     params = [p for m in modules.values() for p in m.parameters() if p.requires_grad]
     velocity = rollout_phase.velocity_function(modules, nodes, data.goals, tree.regularization)
     best, history = rollout_phase.run(
