@@ -21,6 +21,8 @@
 # time. Two seeds, side by side on two cores, and the one whose rollouts from the
 # demonstrations' starts stay closest to them kept: one seed in three let the rollouts of
 # Leaf_2 and PShape drift off the shape with as good a velocity fit (docs/learning.md#seeds).
+# In float32 (precision), whose steps take about half as long on CPU; the weights, the
+# seed's choice and the compiled policy stay float64 (docs/learning.md#precision).
 treespec: 1
 name: lasa
 robot: {dof: 2}
