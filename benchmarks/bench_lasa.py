@@ -342,9 +342,8 @@ def reference_table(results) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _rollout_text(steps: int | None = None) -> str:
-    """The rollout phase as run (``steps``, None: tasks/lasa.yaml's), for the reports."""
-    t = models(["end_to_end"])["end_to_end"].source.spec.train
+def _rollout_text(t, steps: int | None = None) -> str:
+    """The rollout phase of train settings ``t`` as run (``steps``, None: ``t``'s)."""
     steps = t.rollout_iterations if steps is None else steps
     if not steps:
         return "(no rollout phase)"
@@ -354,8 +353,8 @@ def _rollout_text(steps: int | None = None) -> str:
             f"at {t.rollout_lr}; docs/learning.md#rollout-matching)")
 
 
-def _seeds_text() -> str:
-    k = models(["end_to_end"])["end_to_end"].source.spec.train.seeds
+def _seeds_text(t) -> str:
+    k = t.seeds
     if k == 1:
         return "one seed per run (base seeds 0, 1, 2, ...)"
     return (f"each run trains {k} seeds side by side and keeps the one whose rollouts from "
@@ -363,15 +362,14 @@ def _seeds_text() -> str:
             f"0, {k}, {2 * k}, ...)")
 
 
-def _threads_text() -> str:
+def _threads_text(spec) -> str:
     """The torch threads a training used: the seeds' processes share the cores."""
     import torch
 
-    from treespec.learn.seeds import _workers
+    from treespec.learn.seeds import worker_count
     from treespec.learn.train import TrainConfig
 
-    spec = models(["end_to_end"])["end_to_end"].source.spec
-    n = _workers(TrainConfig.from_spec(spec), spec.train.seeds)
+    n = worker_count(TrainConfig.from_spec(spec), spec.train.seeds)
     if n == 1:
         return f"torch with {torch.get_num_threads()} threads"
     return (f"{n} processes with {max(1, torch.get_num_threads() // n)} torch thread(s) "
@@ -388,15 +386,17 @@ def write_reference(results, seconds, epochs, out: Path = ROOT / "docs", merge: 
         clean = _merge(json.loads(store.read_text()), clean)
     store.write_text(json.dumps(clean, indent=1) + "\n")
     command = command or f"python benchmarks/bench_lasa.py --protocol reference --epochs {epochs}"
+    spec = models(["end_to_end"])["end_to_end"].source.spec  # once: the report's settings
     block = f"""`{command}` on {platform.machine()}, {os.cpu_count()} cores
-({_threads_text()}), {time.strftime('%Y-%m-%d')}, load average
+({_threads_text(spec)}), {time.strftime('%Y-%m-%d')}, load average
 {os.getloadavg()[0]:.1f}; {seconds / 60:.1f} min for this run.
 The reference protocol (treespec.apps.lasa, `protocol="reference"`): the data as
 Euclideanizing Flows prepares them (235 points per demonstration, each axis min-max scaled
 into [-0.5, 0.5], the goal where they end), Euler rollouts at the data's step from each
 demonstration's first point, DTW divided by the number of points. treespec: the
 `end_to_end` learned leaf of tasks/lasa.yaml with its goal at the shape's, {epochs} epochs
-{_rollout_text(rollout)}; {_seeds_text()}; each row the mean over its runs (a run's
+{_rollout_text(spec.train, rollout)}, in {spec.train.precision} (train.precision;
+docs/learning.md#precision); {_seeds_text(spec.train)}; each row the mean over its runs (a run's
 seconds: the whole training, every seed). The reference: its
 code's defaults stopped at {REFERENCE_SECONDS:.0f} s (about 2,500 epochs), measured on these
 machines (issue 16).

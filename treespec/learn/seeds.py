@@ -88,7 +88,9 @@ def _train_one(train, tree, data, out: Path, config):
     return replace(result, snapshots=[])
 
 
-def _workers(config, n: int) -> int:
+def worker_count(config, n: int) -> int:
+    """The processes that train ``n`` seeds under ``config``: one per core (or
+    ``config.workers``), at most ``n``; one off the CPU."""
     if config.device != "cpu":
         return 1  # one device: the candidates one after another
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else \
@@ -119,7 +121,7 @@ def train_seeds(train, clear, tree, demos_path, out, config, data=None):
     clear(out)
     seeds = [config.seed + i for i in range(config.seeds)]
     configs = [replace(config, seed=s, seeds=1, progress=False, workers=None) for s in seeds]
-    workers = _workers(config, len(seeds))
+    workers = worker_count(config, len(seeds))
     threads = max(1, torch.get_num_threads() // workers)
     with tempfile.TemporaryDirectory(prefix=".seeds-", dir=out) as tmp:
         dirs = [Path(tmp) / f"seed-{s}" for s in seeds]
