@@ -48,8 +48,8 @@ def steps(tree, exact, precision: str):
     built from train()'s own pieces."""
     from treespec.learn import rollout_phase
     from treespec.learn._torch import fused_adam
-    from treespec.learn.train import PRECISIONS as TYPES
     from treespec.learn.modules import LearnedLeafModule
+    from treespec.learn.train import PRECISIONS as TYPES
     from treespec.learn.train import TrainConfig, _compiled, _objective
 
     config = TrainConfig.from_spec(tree.source.spec, progress=False)
