@@ -20,7 +20,7 @@ demo: $(STAMP)
 
 # the suite writes only into temporary folders (tests/conftest.py), no bytecode either
 test: $(STAMP)
-	PYTHONDONTWRITEBYTECODE=1 $(BIN)/python -m pytest -q
+	PYTHONDONTWRITEBYTECODE=1 $(BIN)/python -m pytest -q --durations=15
 
 test-slow: $(STAMP)
 	PYTHONDONTWRITEBYTECODE=1 $(BIN)/python -m pytest -q -m slow
