@@ -409,7 +409,7 @@ class TrainSpec(Model):
         "per core; docs/learning.md#seeds")
     precision: Literal["float64", "float32"] = Field(
         "float64", description="the floating-point type the training computes in: float32 "
-        "steps take about two thirds of float64's on CPU; the weights are saved, and the "
+        "steps take about half as long as float64's on CPU; the weights are saved, and the "
         "policy compiled and run, in float64 either way (docs/learning.md#precision)")
     rollout_iterations: Annotated[int, Field(ge=0, le=100000)] = Field(0,
         description="end_to_end: Adam steps of a rollout-matching phase after the epochs "
