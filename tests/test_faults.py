@@ -130,7 +130,7 @@ robot: {dof: 2}
 leaves:
   f: {node: root, type: learned, goal: [0.0, 0.0], layers: 2, features: 16, hidden: [16]}
   hold: {node: root, type: posture, rest: [0.0, 0.0], metric: 0.01}
-train: {demos: demos.npz, epochs: 100, batch_size: 8, patience: 1000, validation: 0.2}
+train: {demos: demos.npz, epochs: 40, batch_size: 8, patience: 1000, validation: 0.2}
 """
 
 
