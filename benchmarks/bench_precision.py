@@ -40,7 +40,8 @@ def setup(shape_name: str):
 
     shape = load_shape(shape_name, "reference")
     tree = bench_lasa.models(["end_to_end"], goal=shape.goal)["end_to_end"]
-    return tree, build_training_data(tree, bench_lasa._demos(shape)), bench_lasa._demos(shape)
+    demos = bench_lasa._demos(shape)
+    return tree, build_training_data(tree, demos), demos
 
 
 def steps(tree, exact, precision: str):
@@ -55,9 +56,7 @@ def steps(tree, exact, precision: str):
     config = TrainConfig.from_spec(tree.source.spec, progress=False)
     data = exact.to("cpu", TYPES[precision])
     names = [k for k, leaf in tree.leaves.items() if leaf.learnable]
-    nodes64 = rollout_phase.check_tree(tree, exact, names)
-    nodes = {k: rollout_phase.AffineNode(n.A.to(data.q.dtype), n.c.to(data.q.dtype))
-             for k, n in nodes64.items()}
+    nodes = rollout_phase.check_tree(tree, exact, names)  # float64: velocity_function converts
     modules = {k: LearnedLeafModule(tree.leaves[k].spec, tree.leaves[k].dim,
                                     tree.leaves[k].weights).to("cpu", data.q.dtype)
                for k in names}

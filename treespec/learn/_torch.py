@@ -13,7 +13,13 @@ try:
 except ImportError:  # pragma: no cover - exercised in a subprocess by the tests
     raise TreespecError("learning needs torch: pip install 'treespec[learn]'") from None
 
-__all__ = ["fused_adam", "nn", "torch"]
+__all__ = ["float64_array", "fused_adam", "nn", "torch"]
+
+
+def float64_array(t: torch.Tensor):
+    """A float64 numpy copy of ``t`` (whatever its dtype and device): what the weights and
+    checkpoint files hold, also after a float32 training."""
+    return t.detach().cpu().numpy().astype("float64")
 
 
 def fused_adam(params, **options):

@@ -29,11 +29,13 @@ def build_mlp(dof: int, hidden: list[int], seed: int):
 
 
 def mlp_weights(mlp) -> dict[str, np.ndarray]:
+    from ._torch import float64_array
+
     linear = [m for m in mlp if hasattr(m, "weight")]
     out = {}
     for i, m in enumerate(linear):
-        out[f"mlp.W{i}"] = m.weight.detach().cpu().numpy().astype(np.float64)  # a copy
-        out[f"mlp.b{i}"] = m.bias.detach().cpu().numpy().astype(np.float64)
+        out[f"mlp.W{i}"] = float64_array(m.weight)
+        out[f"mlp.b{i}"] = float64_array(m.bias)
     return out
 
 

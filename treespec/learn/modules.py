@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from ..tree.leaves.learned import FIXED, layout, split
-from ._torch import nn, torch
+from ._torch import float64_array, nn, torch
 
 DTYPE = torch.float64
 
@@ -219,15 +219,12 @@ class LearnedLeafModule(nn.Module):
     def weights(self) -> dict[str, np.ndarray]:
         """All arrays under their layout names (inverse of the constructor), in float64
         whatever the module's dtype."""
-        def array(v):
-            return v.detach().cpu().numpy().astype(np.float64)  # a copy
-
         out = {}
         for k, v in self.chain.params.items():
             m, name = k.split("_", 1)
-            out[f"chain.{m}.{name}"] = array(v)
+            out[f"chain.{m}.{name}"] = float64_array(v)
         for k, v in self.metric.params.items():
-            out[f"metric.{k}"] = array(v)
+            out[f"metric.{k}"] = float64_array(v)
         if self.log_length is not None:
-            out["potential.log_length"] = array(self.log_length)
+            out["potential.log_length"] = float64_array(self.log_length)
         return out

@@ -157,7 +157,11 @@ class PolicyVelocity:
 
 def velocity_function(modules, nodes: dict[str, AffineNode], goals: dict,
                       eps: float) -> PolicyVelocity:
-    """The whole policy's velocity (:class:`PolicyVelocity`) of ``modules``."""
+    """The whole policy's velocity (:class:`PolicyVelocity`) of ``modules``, the node maps
+    converted to the modules' dtype (:func:`check_tree` computes them in float64; a float32
+    training's modules run in float32)."""
+    dtype = next(next(iter(modules.values())).parameters()).dtype
+    nodes = {k: AffineNode(n.A.to(dtype), n.c.to(dtype)) for k, n in nodes.items()}
     return PolicyVelocity(modules, nodes, goals, eps)
 
 

@@ -25,7 +25,7 @@ from ..errors import TreespecError
 from ..spec.models import TrainSpec
 from ..tree.weights import Weights, load_weights, save_weights, weights_key
 from . import rollout_phase
-from ._torch import SMALL_GRAPH_OPTIONS, fused_adam, torch
+from ._torch import SMALL_GRAPH_OPTIONS, float64_array, fused_adam, torch
 from .data import TrainingData, build_training_data
 from .demos import load_spec_demos
 from .joint_space import build_mlp, mlp_weights
@@ -260,8 +260,7 @@ def _checkpoint(out: Path, best: Weights, state: _State, rng, opt, schedule, mod
     adam = opt.state_dict()
     for i, st in adam["state"].items():
         for k, v in st.items():
-            current[f"{RESUME}adam.{i}.{k}"] = np.atleast_1d(v.detach().cpu().numpy()
-                                                             ).astype(np.float64)
+            current[f"{RESUME}adam.{i}.{k}"] = np.atleast_1d(float64_array(v))
     meta = {"epoch": state.epoch, "best": state.best, "best_epoch": state.best_epoch,
             "history": state.history, "lrs": state.lrs, "rng": rng.bit_generator.state,
             "schedule": schedule.state_dict() if schedule is not None else None,
@@ -495,8 +494,6 @@ def _rollout_phase(config, tree, data, rollout, best_state: Weights, state: _Sta
     loss history), the history also in ``out``/rollout.csv."""
     nodes, windows = rollout
     modules = _modules(tree, best_state, nodes, data)
-    nodes = {k: rollout_phase.AffineNode(n.A.to(data.q.dtype), n.c.to(data.q.dtype))
-             for k, n in nodes.items()}
     params = [p for m in modules.values() for p in m.parameters() if p.requires_grad]
     velocity = rollout_phase.velocity_function(modules, nodes, data.goals, tree.regularization)
     best, history = rollout_phase.run(
