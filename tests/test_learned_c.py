@@ -12,7 +12,8 @@ import pytest
 from conftest import tree_from_text
 from test_learn_modules import random_weights
 
-from treespec.backend.learned_c import TEMPLATES, fast_leaves
+from treespec.backend.ctext import TEMPLATES
+from treespec.backend.learned_c import fast_leaves
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
 

@@ -37,11 +37,11 @@ import casadi as ca
 from ..errors import ExportError
 from .blocks import deploy_functions
 from .collision_c import frames_size, kernel_prefix, kernel_source
+from .ctext import CText, code, comment, fill_template, identifier, join, mangle, number, numbers
 from .learned_c import leaf_prefix, leaf_source, supported
 from .native import FAST_MATH_GUARD, POLICY_ONLY, compiler_command, find_compiler
 
 STRICT_FLAGS = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic")
-TEMPLATES = Path(__file__).with_name("templates")
 
 
 @dataclass
@@ -51,14 +51,6 @@ class ExportResult:
     compiler: str | None
     built: bool
     messages: list[str] = field(default_factory=list)
-
-
-def _c_name(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_]", "_", text)
-
-
-def _double_list(values) -> str:
-    return ", ".join(repr(float(v)) for v in values) or "0.0"
 
 
 def _stand_in(prefix: str, inputs: list[int], outputs: list[tuple[int, int]]) -> ca.Function:
@@ -136,7 +128,7 @@ def deployed_c(tree) -> DeployedC:
     for prefix in [f.name() for f in (*leaves.values(), *kernels.values())]:
         src = _link(src, prefix)
     src = _potential_optional(src, deployed[1].name())
-    text = FAST_MATH_GUARD + _mark_parameters_used(src) + extra
+    text = code(FAST_MATH_GUARD + _mark_parameters_used(src)) + code(extra)
     return DeployedC(tree.name, text, sizes, bool(extra))
 
 
@@ -177,47 +169,40 @@ def _check_macro_names(policy) -> None:
     """Joints whose C names coincide (``a-b`` and ``a_b``) would define one macro twice."""
     seen: dict[str, str] = {}
     for j in policy.joint_names:
-        key = _c_name(j).upper()
+        key = mangle(j).upper()
         if key in seen:
             raise ExportError(f"joints '{seen[key]}' and '{j}' get the same C name "
                               f"{policy.name.upper()}_Q_{key}; rename one in the URDF")
         seen[key] = j
 
 
-def _header_layout(name: str, policy, sizes: dict) -> dict[str, str]:
+def _header_layout(name: str, policy, sizes: dict) -> dict[str, CText]:
+    """The templates' values: identifiers, numbers, and names from the URDF or spec only
+    as escaped comment text (:mod:`treespec.backend.ctext`)."""
     _check_macro_names(policy)
     N = name.upper()
-    joints = "\n".join(f" *   q[{i}]  {j}" for i, j in enumerate(policy.joint_names))
-    joint_macros = "\n".join(f"#define {N}_Q_{_c_name(j).upper()} {i}"
-                             for i, j in enumerate(policy.joint_names))
+    joints = [code(f" *   q[{i}]  ") + comment(j) for i, j in enumerate(policy.joint_names)]
+    joint_macros = [code(f"#define {identifier(f'{N}_Q_{mangle(j).upper()}')} {i}")
+                    for i, j in enumerate(policy.joint_names)]
     params, param_macros = [], []
     for p in policy.params.items.values():
-        params.append(f" *   params[{p.offset}..{p.offset + p.size - 1}]  {p.name} "
-                      f"(size {p.size}), default [{_double_list(p.default)}]")
-        param_macros += [f"#define {N}_PARAM_{p.name.upper()}_OFFSET {p.offset}",
-                         f"#define {N}_PARAM_{p.name.upper()}_SIZE {p.size}"]
+        P = identifier(f"{N}_PARAM_{p.name.upper()}")
+        params.append(code(f" *   params[{p.offset}..{p.offset + p.size - 1}]  ") +
+                      comment(f"{p.name} (size {p.size}), default [{numbers(p.default)}]"))
+        param_macros += [code(f"#define {P}_OFFSET {p.offset}"),
+                         code(f"#define {P}_SIZE {p.size}")]
     return {
-        "NAME": name, "NAME_UPPER": N, "NQ": str(policy.dof),
-        "NPARAMS": str(policy.params.size),
-        "JOINTS": joints, "JOINT_MACROS": joint_macros,
-        "PARAMS": "\n".join(params) or " *   (none)",
-        "PARAM_MACROS": "\n".join(param_macros),
-        "SZ_ARG": str(sizes["arg"] + 1), "SZ_RES": str(sizes["res"] + 1),
-        "SZ_IW": str(sizes["iw"] + 1), "SZ_W": str(sizes["w"] + 1),
-        "SPEC_SHA256": policy.manifest.get("spec_sha256", ""),
-        "VERSION": policy.manifest.get("treespec_version", ""),
-        "DEFAULTS": _double_list(policy.params.defaults),
+        "NAME": identifier(name), "NAME_UPPER": identifier(N), "NQ": number(policy.dof),
+        "NPARAMS": number(policy.params.size),
+        "JOINTS": join("\n", joints), "JOINT_MACROS": join("\n", joint_macros),
+        "PARAMS": join("\n", params) if params else code(" *   (none)"),
+        "PARAM_MACROS": join("\n", param_macros),
+        "SZ_ARG": number(sizes["arg"] + 1), "SZ_RES": number(sizes["res"] + 1),
+        "SZ_IW": number(sizes["iw"] + 1), "SZ_W": number(sizes["w"] + 1),
+        "SPEC_SHA256": comment(policy.manifest.get("spec_sha256", "")),
+        "VERSION": comment(policy.manifest.get("treespec_version", "")),
+        "DEFAULTS": numbers(policy.params.defaults),
     }
-
-
-def _fill(template: str, values: dict[str, str]) -> str:
-    text = (TEMPLATES / template).read_text()
-    for key, value in values.items():
-        text = text.replace("@" + key + "@", value)
-    leftover = re.findall(r"@[A-Z_]+@", text)
-    if leftover:
-        raise ExportError(f"template {template}: unfilled {leftover}")
-    return text
 
 
 def generate_c(policy) -> dict[str, str]:
@@ -239,11 +224,11 @@ def generate_c(policy) -> dict[str, str]:
                          "2": "result not finite (qdot zeroed)"},
     })
     return {
-        f"{name}.h": _fill("policy.h.in", values),
-        f"{name}.c": src + _fill("policy.c.in", values),
-        "example_main.c": FAST_MATH_GUARD + _fill("example_main.c.in", values),
-        "Makefile": _fill("Makefile.in", values),
-        "CMakeLists.txt": _fill("CMakeLists.txt.in", values),
+        f"{name}.h": fill_template("policy.h.in", values),
+        f"{name}.c": code(src) + fill_template("policy.c.in", values),
+        "example_main.c": code(FAST_MATH_GUARD) + fill_template("example_main.c.in", values),
+        "Makefile": fill_template("Makefile.in", values),
+        "CMakeLists.txt": fill_template("CMakeLists.txt.in", values),
         "manifest.json": json.dumps(manifest, indent=2) + "\n",
     }
 

@@ -24,7 +24,8 @@ import numpy as np
 
 from ..tree.geometry.distance import rotation_rpy
 from ..tree.leaves.barrier import DELTA
-from .learned_c import build_external, c_table, fill_template, sparsity_text
+from .ctext import code, fill_template, identifier, number
+from .learned_c import build_external, c_table, sparsity_text
 
 OBJECT_TYPES = {"sphere": 0, "box": 1, "cylinder": 2, "capsule": 3}
 
@@ -112,17 +113,17 @@ def kernel_source(prefix: str, tree, leaf) -> str:
     n_par = tree.params.size
     lstride = 12 + 6 * dof
     values = {
-        "P": prefix, "DOF": str(dof), "NS": str(S), "NSX": str(max(S, 1)),
-        "NB": str(len(first)), "NBO": str(nbo), "NL": str(len(names)),
-        "NO": str(len(objects)), "NSP": str(len(self_pairs)), "NPAR": str(n_par),
-        "LSTRIDE": str(lstride), "GAIN": repr(float(spec.gain)),
-        "METRIC": repr(float(spec.metric)), "DELTA": repr(float(DELTA)),
-        "SELFCUT": repr(float(spec.cutoff)),
+        "P": identifier(prefix), "DOF": number(dof), "NS": number(S), "NSX": number(max(S, 1)),
+        "NB": number(len(first)), "NBO": number(nbo), "NL": number(len(names)),
+        "NO": number(len(objects)), "NSP": number(len(self_pairs)), "NPAR": number(n_par),
+        "LSTRIDE": number(lstride), "GAIN": number(float(spec.gain)),
+        "METRIC": number(float(spec.metric)), "DELTA": number(float(DELTA)),
+        "SELFCUT": number(float(spec.cutoff)),
         "SP_F": sparsity_text(frames_size(leaf, dof), 1), "SP_PAR": sparsity_text(n_par, 1),
         "SP_P": sparsity_text(dof, 1), "SP_M": sparsity_text(dof, dof),
         "SP_PHI": sparsity_text(1, 1),
     }
-    return "".join(src) + fill_template("collision.c.in", values)
+    return code("".join(src) + fill_template("collision.c.in", values))
 
 
 def fast_collisions(tree) -> tuple[dict[str, ca.Function], str]:

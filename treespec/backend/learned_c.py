@@ -16,14 +16,11 @@ compare with the leaf's MX code.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import casadi as ca
 import numpy as np
 
+from .ctext import CText, code, comment, fill_template, identifier, number, numbers
 from .native import compile_shared
-
-TEMPLATES = Path(__file__).with_name("templates")
 
 
 def leaf_prefix(tree, name: str) -> str:
@@ -36,23 +33,17 @@ def supported(leaf) -> bool:
     return leaf.learnable and leaf.dim >= 2
 
 
-def c_table(name: str, values, ctype: str = "double") -> str:
+def c_table(name: str, values, ctype: str = "double") -> CText:
+    """``static const ctype name[] = {...};`` (at least one element)."""
     flat = np.asarray(values).ravel()
-    body = ", ".join(str(int(v)) if ctype == "int" else repr(float(v)) for v in flat)
-    return f"static const {ctype} {name}[{max(flat.size, 1)}] = {{{body or '0'}}};\n"
+    body = numbers(flat, integer=ctype == "int") if flat.size else "0"
+    return code(f"static const {identifier(ctype)} {identifier(name)}[{max(flat.size, 1)}] = "
+                f"{{{body}}};\n")
 
 
-def fill_template(name: str, values: dict[str, str]) -> str:
-    """``templates/<name>`` with every ``@KEY@`` replaced by ``values[KEY]``."""
-    body = (TEMPLATES / name).read_text()
-    for key, value in values.items():
-        body = body.replace("@" + key + "@", value)
-    return body
-
-
-def sparsity_text(rows: int, cols: int) -> str:
+def sparsity_text(rows: int, cols: int) -> CText:
     """A dense rows x cols pattern in CasADi's sparsity format, as a C initialiser."""
-    return ", ".join(map(str, dense_sparsity(rows, cols)))
+    return numbers(dense_sparsity(rows, cols), integer=True)
 
 
 def dense_sparsity(rows: int, cols: int) -> list[int]:
@@ -151,7 +142,7 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     D, M, na = spec.features, spec.layers, n // 2
     nb = n - na
     hidden = list(spec.hidden)
-    src = [(TEMPLATES / "sincos.c.in").read_text().replace("@PREFIX@", prefix)]
+    src = [fill_template("sincos.c.in", {"PREFIX": identifier(prefix)})]
     ia = [split(n, m)[0] for m in range(M)]
     ib = [split(n, m)[1] for m in range(M)]
     src.append(c_table(f"{prefix}_ia", ia, "int") + c_table(f"{prefix}_ib", ib, "int"))
@@ -214,25 +205,26 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     if spec.potential == "soft":
         length = soft_length(W)
         potential = (f"    const treespec_lr rad = TREESPEC_SQRT(acc + (treespec_lr) "
-                     f"{length**2!r});\n"
-                     f"    phi = rad - (treespec_lr) {length!r};\n"
+                     f"{number(length**2)});\n"
+                     f"    phi = rad - (treespec_lr) {number(length)};\n"
                      f"    for (r = 0; r < {n}; ++r) g[r] = e[r] / rad;\n")
     else:
         potential = (f"    phi = 0.5 * acc;\n"
                      f"    for (r = 0; r < {n}; ++r) g[r] = e[r];\n")
     values = {
-        "P": prefix, "N": str(n), "D": str(D), "M": str(M), "NA": str(na), "NB": str(nb),
-        "SCALE": repr(float(np.sqrt(2.0 / D))), "EPS": repr(float(spec.metric_eps)),
-        "HIDDEN_DECL": " ".join(f"treespec_lr h{i}[{h}];" for i, h in enumerate(hidden)) +
-        f" int nz[{max(sizes[:-1])}];",
-        "MLP": "".join(mlp), "LAST": last, "HLAST": str(hidden[-1]), "GOAL": goal,
-        "POTENTIAL": potential, "METRIC": metric,
-        "METRIC_FORM": "a I + B B^T, B = L - L(w*), a = |L(w*)|^2 / n" if isotropic
-        else "L L^T",
-        "LG_DECL": f"treespec_lr Lg[{n * n}];" if isotropic and not goal_const else "",
-        "GOAL_FN": "" if goal_const else fill_template("learned_goal.c.in", {
-            "P": prefix, "N": str(n), "ISO": "1" if isotropic else "0"}),
-        "NOFF": str(n * (n - 1) // 2), "NPAR": str(n_par),
+        "P": identifier(prefix), "N": number(n), "D": number(D), "M": number(M),
+        "NA": number(na), "NB": number(nb),
+        "SCALE": number(float(np.sqrt(2.0 / D))), "EPS": number(float(spec.metric_eps)),
+        "HIDDEN_DECL": code(" ".join(f"treespec_lr h{i}[{h}];" for i, h in enumerate(hidden)) +
+                            f" int nz[{max(sizes[:-1])}];"),
+        "MLP": code("".join(mlp)), "LAST": identifier(last), "HLAST": number(hidden[-1]),
+        "GOAL": code(goal), "POTENTIAL": code(potential), "METRIC": code(metric),
+        "METRIC_FORM": comment("a I + B B^T, B = L - L(w*), a = |L(w*)|^2 / n" if isotropic
+                               else "L L^T"),
+        "LG_DECL": code(f"treespec_lr Lg[{n * n}];" if isotropic and not goal_const else ""),
+        "GOAL_FN": code("") if goal_const else fill_template("learned_goal.c.in", {
+            "P": identifier(prefix), "N": number(n), "ISO": number(1 if isotropic else 0)}),
+        "NPAR": number(n_par),
         "SP_Z": sparsity_text(n, 1), "SP_P": sparsity_text(n_par, 1),
         "SP_PO": sparsity_text(n, 1), "SP_M": sparsity_text(n, n),
         "SP_PHI": sparsity_text(1, 1),
@@ -242,7 +234,7 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     src.append(dots_source(f"{prefix}_dots1", 2 * nb, 1, D) +
                dots_source(f"{prefix}_dotsj", 2 * nb, 1 + na, D))
     src.append(with_avx2_copy(fill_template("learned_leaf.c.in", values), prefix))
-    return CONTRACT_BEGIN + "".join(src) + CONTRACT_END
+    return code(CONTRACT_BEGIN + "".join(src) + CONTRACT_END)
 
 
 # The leaves' code lets the compiler fuse a * b + c into one FMA where the target has one
