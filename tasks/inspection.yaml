@@ -8,7 +8,7 @@ robot:
   joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
            panda_joint7]
   locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
-include: [../examples/bodies/panda.yaml]
+include: [bodies/panda.yaml]
 root: {regularization: 0.02}
 parameters:
   # the goal pose: the hand point's position and the hand's orientation (w, x, y, z);

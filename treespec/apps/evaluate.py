@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import TreespecError, did_you_mean
-from .rollout import rollout
+from ..files import MiB, printable, read_regular
+from .rollout import MAX_STARTS, rollout
+
+MAX_STARTS_FILE = 64 * MiB  # a .npy or .csv file of starts
 
 
 def default_frame(tree) -> str:
@@ -28,13 +32,20 @@ def parse_starts(values: list[str], dof: int) -> np.ndarray:
     rows: list[np.ndarray] = []
     for v in values:
         path = Path(v)
-        if path.suffix in (".npy", ".csv") and path.is_file():
+        if path.suffix in (".npy", ".csv") and path.exists():
+            raw = read_regular(path, MAX_STARTS_FILE, "starts")
             try:
-                arr = np.load(path, allow_pickle=False) if path.suffix == ".npy" else \
-                    np.loadtxt(path, delimiter=",", ndmin=2)
-                rows.extend(np.atleast_2d(np.asarray(arr, dtype=float)))
-            except (ValueError, TypeError, OSError, EOFError) as exc:
-                raise TreespecError(f"{path}: not a table of starts ({exc})") from None
+                arr = np.load(io.BytesIO(raw), allow_pickle=False) if path.suffix == ".npy" \
+                    else np.loadtxt(io.StringIO(raw.decode("utf-8")), delimiter=",", ndmin=2)
+            except (ValueError, TypeError, OSError, EOFError, UnicodeDecodeError) as exc:
+                raise TreespecError(f"{printable(path)}: not a table of starts ({exc})") \
+                    from None
+            if not isinstance(arr, np.ndarray) or arr.dtype.kind not in "fiu":
+                raise TreespecError(f"{printable(path)}: starts must be real numbers, found "
+                                    f"dtype {getattr(arr, 'dtype', type(arr).__name__)}")
+            rows.extend(np.atleast_2d(arr.astype(float)))
+            if len(rows) > MAX_STARTS:
+                raise TreespecError(f"--q0: more than {MAX_STARTS} starts")
         else:
             try:
                 rows.append(np.array([float(x) for x in v.split(",")]))

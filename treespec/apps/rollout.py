@@ -8,11 +8,33 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import TreespecError
+
+MAX_STARTS = 100_000  # initial states of one rollout call
+MAX_TRAJECTORY_BYTES = 2 << 30  # the trajectories are held in memory: (steps + 1) x N x dof
+
+
+def check_rollout_size(starts: int, steps: int, dof: int) -> None:
+    """Refuse a rollout whose trajectories would not fit the documented bounds, before
+    anything is allocated (docs/safety.md)."""
+    if starts > MAX_STARTS:
+        raise TreespecError(f"{starts} starts; treespec rolls out up to {MAX_STARTS} at once "
+                            "(split them)")
+    need = (steps + 1) * starts * max(dof, 1) * 8
+    if need > MAX_TRAJECTORY_BYTES:
+        raise TreespecError(f"{starts} starts x {steps + 1} states x {dof} joints is {need} "
+                            f"bytes of trajectories; treespec holds up to "
+                            f"{MAX_TRAJECTORY_BYTES} ({MAX_TRAJECTORY_BYTES >> 20} MiB); use "
+                            "fewer starts, a shorter duration or a larger dt")
+
 
 def rollout(policy, q0, duration: float, dt: float, method: str = "rk4", **params) -> np.ndarray:
     """Trajectories of shape (steps + 1, N, dof) for q0 of shape (N, dof) or (dof,)."""
     q = np.atleast_2d(np.asarray(q0, dtype=float)).copy()
+    if not (np.isfinite(duration) and np.isfinite(dt) and dt > 0 and duration >= 0):
+        raise TreespecError(f"rollout: duration {duration} and dt {dt} must be finite, dt > 0")
     steps = int(round(duration / dt))
+    check_rollout_size(q.shape[0], steps, q.shape[1])
     out = np.empty((steps + 1, *q.shape))
     out[0] = q
 

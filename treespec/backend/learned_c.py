@@ -142,7 +142,7 @@ def leaf_source(prefix: str, leaf, n_par: int) -> str:
     D, M, na = spec.features, spec.layers, n // 2
     nb = n - na
     hidden = list(spec.hidden)
-    src = [fill_template("sincos.c.in", {"PREFIX": identifier(prefix)})]
+    src: list[str] = [fill_template("sincos.c.in", {"PREFIX": identifier(prefix)})]
     ia = [split(n, m)[0] for m in range(M)]
     ib = [split(n, m)[1] for m in range(M)]
     src.append(c_table(f"{prefix}_ia", ia, "int") + c_table(f"{prefix}_ib", ib, "int"))

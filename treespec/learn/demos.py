@@ -6,7 +6,7 @@ Formats (both documented in docs/learning.md):
   per demonstration i, ``demo<i>_t`` (T,) and ``demo<i>_q`` (T, joints);
   optionally ``demo<i>_qd`` (T, joints).
 - a folder of ``*.csv`` files, one per demonstration, with a header ``t`` and
-  the joint names (in any order), one row per sample.
+  the joint names (in any order), one row per sample; or one such ``.csv`` file.
 
 Velocities not given are the Savitzky-Golay derivative (scipy) of q, which
 needs uniform sampling. Columns are reordered to the robot's joint order;
@@ -16,6 +16,7 @@ columns of locked joints are ignored.
 from __future__ import annotations
 
 import csv
+import io
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import TreespecError, did_you_mean
+from ..files import MiB, open_regular, printable, read_regular
 
 
 class DemoError(TreespecError):
@@ -102,11 +104,14 @@ def load_demos(path: str | Path, robot, locked=(), window: int = 9, order: int =
     if not path.exists():
         raise DemoError(f"{path}: no such file or folder")
     if path.is_dir():
-        raw = _read_csv_dir(path)
-    elif path.suffix == ".npz" and path.is_file():
+        raw = [_read_csv(f) for f in sorted(path.glob("*.csv"))]
+    elif path.suffix == ".npz":
         raw = _read_npz(path)
+    elif path.suffix == ".csv":  # one demonstration
+        raw = [_read_csv(path)]
     else:
-        raise DemoError(f"{path}: demonstrations must be an .npz file or a folder of .csv files")
+        raise DemoError(f"{path}: demonstrations must be an .npz file, a .csv file or a folder "
+                        "of .csv files")
     demos = []
     for name, joints, t, q, qd in raw:
         cols = _check(name, t, q, joints, robot, set(locked))
@@ -121,57 +126,118 @@ def load_demos(path: str | Path, robot, locked=(), window: int = 9, order: int =
             qd = qd[:, cols]
         demos.append(Demo(name, t, q, qd))
     if not demos:
-        raise DemoError(f"{path}: no demonstrations found")
+        raise DemoError(f"{path}: no demonstrations found (an .npz needs 'joint_names' and "
+                        "'demo<i>_t', 'demo<i>_q' for each demonstration i; a folder needs "
+                        "*.csv files)")
     return demos
 
 
+MAX_FILE_BYTES = 256 * MiB  # one .npz or .csv file as stored
+MAX_ARRAY_BYTES = 512 * MiB  # all the arrays of one .npz, uncompressed (declared sizes)
+
+
 def _read_npz(path: Path):
-    """Every array of the file, read without pickle; any damage is a DemoError."""
-    try:
-        return _npz_demos(path, np.load(path, allow_pickle=False))
-    except DemoError:
-        raise
-    except (ValueError, TypeError, KeyError, OSError, EOFError, zipfile.BadZipFile) as exc:
-        raise DemoError(f"{path}: cannot read ({exc}); an .npz of numeric arrays (object "
-                        "arrays are refused)") from None
+    """Every array of the file, read without pickle; any damage is a DemoError. The
+    sizes the archive and each array's header declare are checked against the bounds
+    before anything is decompressed or allocated (a zip bomb, a header claiming 1e12
+    rows)."""
+    with open_regular(path, MAX_FILE_BYTES, "demonstrations", DemoError) as fh:
+        try:
+            return _npz_demos(path, _npz_arrays(path, fh))
+        except DemoError:
+            raise
+        except (ValueError, TypeError, KeyError, OSError, EOFError, zipfile.BadZipFile,
+                RuntimeError) as exc:
+            raise DemoError(f"{path}: cannot read ({exc}); an .npz of numeric arrays (object "
+                            "arrays are refused)") from None
 
 
-def _npz_demos(path: Path, data):
-    if not hasattr(data, "files"):
-        raise DemoError(f"{path}: a single array, not an .npz archive of demonstrations")
+def _npz_arrays(path: Path, fh) -> dict[str, np.ndarray]:
+    from numpy.lib import format as npy
+
+    if fh.read(6) == b"\x93NUMPY":
+        raise DemoError(f"{path}: a single array (.npy), not an .npz archive of "
+                        "demonstrations")
+    fh.seek(0)
+    with zipfile.ZipFile(fh) as zf:
+        members = zf.infolist()
+        declared = sum(m.file_size for m in members)
+        if declared > MAX_ARRAY_BYTES:
+            raise DemoError(f"{path}: the archive declares {declared} bytes of arrays; "
+                            f"treespec reads up to {MAX_ARRAY_BYTES} ({MAX_ARRAY_BYTES // MiB} "
+                            "MiB)")
+        out = {}
+        for m in members:
+            if not m.filename.endswith(".npy") or len(members) > 100_000:
+                raise DemoError(f"{path}: '{printable(m.filename)[:80]}' is not an array of an "
+                                ".npz archive")
+            with zf.open(m) as f:
+                version = npy.read_magic(f)
+                read_header = npy.read_array_header_1_0 if version == (1, 0) else \
+                    npy.read_array_header_2_0
+                shape, _, dtype = read_header(f)
+            need = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if need > m.file_size:
+                raise DemoError(f"{path}: array '{m.filename[:-4]}' claims shape {shape} "
+                                f"({need} bytes) in {m.file_size} bytes")
+            with zf.open(m) as f:
+                out[m.filename[:-4]] = npy.read_array(f, allow_pickle=False)
+    return out
+
+
+def _numeric(where: str, a: np.ndarray) -> np.ndarray:
+    """A real float or integer array as float64; complex, time, text, object and masked
+    arrays are refused (they would be converted to something)."""
+    if a.dtype.kind not in "fiu":
+        raise DemoError(f"{where}: dtype {a.dtype} is not a real number type (float or "
+                        "integer arrays only)")
+    return a.astype(float)
+
+
+def _npz_demos(path: Path, data: dict[str, np.ndarray]):
     if "joint_names" not in data:
-        raise DemoError(f"{path}: missing 'joint_names'")
-    joints = [str(j) for j in data["joint_names"]]
-    ids = sorted({k[4:].split("_")[0] for k in data.files if k.startswith("demo")},
+        raise DemoError(f"{path}: missing 'joint_names' (found {sorted(data)[:8]})")
+    names = data["joint_names"]
+    if names.dtype.kind != "U" or names.ndim != 1:
+        raise DemoError(f"{path}: joint_names must be a 1-D array of strings, found "
+                        f"{names.dtype} of shape {names.shape}")
+    joints = [str(j) for j in names]
+    ids = sorted({k[4:].split("_")[0] for k in data if k.startswith("demo")},
                  key=lambda i: (not i.isdigit(), int(i) if i.isdigit() else 0, i))
     out = []
     for i in ids:
         if f"demo{i}_q" not in data or f"demo{i}_t" not in data:
             raise DemoError(f"{path}: demo{i} needs both demo{i}_t and demo{i}_q")
-        qd = data[f"demo{i}_qd"].astype(float) if f"demo{i}_qd" in data else None
-        out.append((f"{path}:demo{i}", joints, data[f"demo{i}_t"].astype(float),
-                    data[f"demo{i}_q"].astype(float), qd))
+        where = f"{path}:demo{i}"
+        qd = _numeric(f"{where}_qd", data[f"demo{i}_qd"]) if f"demo{i}_qd" in data else None
+        out.append((where, joints, _numeric(f"{where}_t", data[f"demo{i}_t"]),
+                    _numeric(f"{where}_q", data[f"demo{i}_q"]), qd))
     return out
 
 
-def _read_csv_dir(path: Path):
-    out = []
-    for f in sorted(path.glob("*.csv")):
-        with f.open(newline="") as fh:
-            rows = list(csv.reader(fh))
-        if not rows or "t" not in rows[0]:
-            raise DemoError(f"{f}:1: the header must name a 't' column and the joints")
-        header = [h.strip() for h in rows[0]]
+def _read_csv(f: Path):
+    """One demonstration from a CSV file: a header naming 't' and the joints, then rows."""
+    text = read_regular(f, MAX_FILE_BYTES, "demonstrations", DemoError)
+    try:
+        rows = list(csv.reader(io.StringIO(text.decode("utf-8-sig"), newline="")))
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise DemoError(f"{f}: not a UTF-8 CSV file ({exc})") from None
+    if not rows or "t" not in rows[0]:
+        raise DemoError(f"{f}:1: the header must name a 't' column and the joints")
+    header = [h.strip() for h in rows[0]]
+    body = [(line, r) for line, r in enumerate(rows[1:], start=2) if r]
+    values = np.zeros((len(body), len(header)))
+    for k, (line, r) in enumerate(body):
+        if len(r) != len(header):
+            raise DemoError(f"{f}:{line}: {len(r)} values; the header names "
+                            f"{len(header)} columns")
         try:
-            values = np.array([[float(x) for x in r] for r in rows[1:] if r], dtype=float)
+            values[k] = [float(x) for x in r]
         except ValueError as exc:
-            raise DemoError(f"{f}: not a number ({exc})") from None
-        if values.ndim != 2 or values.shape[1] != len(header):
-            raise DemoError(f"{f}: every row must have {len(header)} values")
-        ti = header.index("t")
-        joints = [h for i, h in enumerate(header) if i != ti]
-        out.append((str(f), joints, values[:, ti], np.delete(values, ti, axis=1), None))
-    return out
+            raise DemoError(f"{f}:{line}: not a number ({exc})") from None
+    ti = header.index("t")
+    joints = [h for i, h in enumerate(header) if i != ti]
+    return str(f), joints, values[:, ti], np.delete(values, ti, axis=1), None
 
 
 def save_demos_npz(path: str | Path, joint_names: list[str], demos: list[tuple]) -> Path:

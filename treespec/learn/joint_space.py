@@ -56,7 +56,14 @@ class JointSpacePolicy:
         if not ok:
             raise WeightsError("joint_space weights: the layers' shapes do not chain from "
                                "dof to dof")
-        self.joint_names = json.loads(weights.extra.get("joint_names", "[]"))
+        try:
+            names = json.loads(weights.extra.get("joint_names", "[]"))
+        except (ValueError, RecursionError):
+            names = None
+        if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+            raise WeightsError("joint_space weights: metadata 'joint_names' is not a JSON list "
+                               "of names")
+        self.joint_names = names
         self.dof = self.layers[0][0].shape[1]
 
     def batch(self, Q) -> np.ndarray:

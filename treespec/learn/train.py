@@ -292,7 +292,7 @@ def _resume(out: Path, key: str, config, rng) -> tuple[_State, dict, dict, Weigh
         state = _State(ckpt.run, key, int(meta["epoch"]), float(meta["best"]),
                        int(meta["best_epoch"]), [tuple(h) for h in meta["history"]],
                        list(meta["lrs"]), meta.get("schedule"), meta.get("lr"))
-    except (KeyError, ValueError, TypeError):
+    except (KeyError, ValueError, TypeError, RecursionError):
         raise TreespecError(f"--resume: {path} holds no resume state") from None
     current = {k[len(RESUME) + 2:]: v for k, v in ckpt.arrays.items()
                if k.startswith(RESUME + "w.")}

@@ -23,8 +23,9 @@ import re
 from pathlib import Path
 
 from ..errors import TreespecError
+from ..files import open_regular, read_regular
 from ..spec import load_spec_text
-from ..spec.source import read_text
+from ..spec.source import load_yaml, read_text
 from ..tree.build import build_tree
 from ..tree.weights import apply_weights, load_weights, save_weights, tree_weights
 
@@ -38,9 +39,12 @@ class SavedPolicyError(TreespecError):
     """A saved policy's folder is incomplete, damaged or inconsistent."""
 
 
+MAX_FILE = 1 << 30  # bytes of any one file of a saved policy (weights are bounded the same)
+
+
 def _sha256(path: Path) -> str:
     h = hashlib.sha256()
-    with path.open("rb") as fh:
+    with open_regular(path, MAX_FILE, "saved policy", SavedPolicyError) as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
@@ -74,10 +78,12 @@ def save_policy(policy, directory: str | Path) -> Path:
 def _manifest(directory: Path) -> dict:
     path = directory / MANIFEST
     try:
-        if path.stat().st_size > MAX_MANIFEST:
-            raise SavedPolicyError(f"{path}: larger than {MAX_MANIFEST} bytes")
-        manifest = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raw = read_regular(path, MAX_MANIFEST, "manifest", SavedPolicyError)
+    except SavedPolicyError as exc:
+        raise SavedPolicyError(f"{directory}: not a saved treespec policy ({exc})") from None
+    try:
+        manifest = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise SavedPolicyError(f"{directory}: not a saved treespec policy (manifest.json: "
                                f"{exc})") from None
     if not isinstance(manifest, dict):
@@ -113,10 +119,20 @@ def read_saved(directory: str | Path):
     manifest = _manifest(directory)
     files = manifest["files"]
     _check_files(directory, files)
-    loaded = load_spec_text(read_text(directory / SPEC), str(directory / SPEC), directory)
+    text = read_text(directory / SPEC)
+    data, _ = load_yaml(text, str(directory / SPEC))
+    if isinstance(data, dict) and "include" in data:  # save_policy merges the includes
+        raise SavedPolicyError(f"{directory / SPEC}: a saved spec includes no other files (its "
+                               "includes are merged when it is saved); save the policy again")
+    loaded = load_spec_text(text, str(directory / SPEC), directory)
     is_urdf = hasattr(loaded.spec.robot, "urdf")
     if is_urdf and URDF not in files:
-        raise SavedPolicyError(f"{directory}: the spec names a URDF robot but {URDF} is missing")
+        raise SavedPolicyError(f"{directory}: the spec names a URDF robot but {URDF} is not "
+                               f"listed in {MANIFEST}")
+    learned = sorted(n for n, s in loaded.spec.leaves.items() if s.type == "learned")
+    if learned and WEIGHTS not in files:
+        raise SavedPolicyError(f"{directory}: the spec has learned leaves ({', '.join(learned)}) "
+                               f"but {MANIFEST} lists no {WEIGHTS}; save the policy again")
     tree = build_tree(loaded, directory / URDF if is_urdf else None)
     if WEIGHTS in files:
         tree = tree.copy()

@@ -49,7 +49,7 @@ def _pydantic_issues(exc: ValidationError, smap: SourceMap) -> list[Issue]:
         elif err["type"] == "union_tag_not_found":
             msg = "missing required field 'type'"
         elif "input" in err and not isinstance(err["input"], dict | list):
-            msg = f"{msg}, found {err['input']!r}"
+            msg = f"{msg}, found {_short(err['input'])}"
         issues.append(smap.issue(path, msg, at_key))
     # a value that may be a number, a "$name" or a pose goal fails every way; where the number
     # branch names a deeper place (the list item that is NaN), its message is the one to show
@@ -62,6 +62,12 @@ def _pydantic_issues(exc: ValidationError, smap: SourceMap) -> list[Issue]:
     # one issue per location and message, in file order
     unique = {(i.location.line, i.location.column, i.path, i.message): i for i in issues}
     return [unique[k] for k in sorted(unique)]
+
+
+def _short(value: Any, limit: int = 80) -> str:
+    """A value as it reads in a message, cut to ``limit`` characters."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def parse_spec(data: Any, smap: SourceMap, base_dir: Path, text: str = "") -> LoadedSpec:

@@ -25,10 +25,15 @@ SPEC_VERSION = 1
 # 64 dof compile in seconds, 1000 did not compile in 300 s
 MAX_DOF = 64
 
-ParamRef = Annotated[str, StringConstraints(pattern=r"^\$[A-Za-z_][A-Za-z0-9_]*$")]
+ParamRef = Annotated[str, StringConstraints(pattern=r"^\$[A-Za-z_][A-Za-z0-9_]*$",
+                                            max_length=65)]
 # a letter, then letters, digits and single underscores: every name becomes part of
-# CasADi function names and C identifiers, which allow no leading or double underscore
-Name = Annotated[str, StringConstraints(pattern=r"^[A-Za-z](_?[A-Za-z0-9])*$")]
+# CasADi function names and C identifiers, which allow no leading or double underscore;
+# at most MAX_NAME characters, so that every file name made from one (a saved policy's
+# <role>.casadi, the export's <name>.c) stays far below the file systems' 255 bytes
+MAX_NAME = 64
+Name = Annotated[str, StringConstraints(pattern=r"^[A-Za-z](_?[A-Za-z0-9])*$",
+                                        max_length=MAX_NAME)]
 Vector = list[float]
 VectorOrRef = Vector | ParamRef
 ScalarOrRef = float | ParamRef

@@ -13,7 +13,8 @@ from typing import Any
 
 import yaml
 
-from ..errors import Issue, Location, SpecError
+from ..errors import Issue, Location, SpecError, TreespecError
+from ..files import printable, read_regular
 
 PathKey = tuple[str | int, ...]
 
@@ -80,6 +81,10 @@ MAX_DEPTH = 64  # nested mappings and lists
 MAX_VALUES = 100_000  # values after expanding aliases (a few hundred in a real spec)
 
 
+_YAML_TAG = "tag:yaml.org,2002:"
+_SCALARS = ("str", "int", "float", "bool", "null")
+
+
 def _mark(node) -> tuple[int, int]:
     return node.start_mark.line + 1, node.start_mark.column + 1
 
@@ -120,7 +125,23 @@ class _Builder:
                 return [self.build(v, (*path, i)) for i, v in enumerate(node.value)]
             finally:
                 self.active.discard(id(node))
-        return self.constructor.construct_object(node)
+        return self._scalar(node, path)
+
+    def _scalar(self, node: yaml.Node, path: PathKey) -> Any:
+        """A scalar as str, int, float, bool or None: what JSON holds and the schema reads.
+        A date is kept as the text it was written as; other types are refused."""
+        tag = node.tag.rsplit(":", 1)[-1] if node.tag.startswith(_YAML_TAG) else node.tag
+        if tag == "timestamp":
+            return str(node.value)
+        if tag not in _SCALARS:
+            raise _at(self.smap.file, node, f"the YAML type {printable(node.tag)[:60]!r} is "
+                      "not used in a spec; values are strings, numbers, booleans and null",
+                      path)
+        try:
+            return self.constructor.construct_object(node)
+        except (ValueError, TypeError, OverflowError, yaml.YAMLError):
+            raise _at(self.smap.file, node, f"{printable(node.value)[:60]!r} is not a valid "
+                      f"!!{tag}", path) from None
 
     def _mapping(self, node: yaml.MappingNode, path: PathKey) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -139,7 +160,7 @@ class _Builder:
                       "out (an alias of a whole value, '*name', works)", path)
         if not isinstance(knode, yaml.ScalarNode):
             raise _at(file, knode, "mapping keys must be plain names, not lists or mappings", path)
-        key = self.constructor.construct_object(knode)
+        key = self._scalar(knode, path)
         if isinstance(key, bool):
             raise _at(file, knode, f"the key '{knode.value}' reads as the boolean {key} in YAML; "
                       f"quote it ('{knode.value}': ...) to use it as a name", path)
@@ -207,14 +228,13 @@ def decode_text(raw: bytes, file: str) -> str:
 
 
 def read_text(path: str | Path) -> str:
-    """A spec file's text, decoded as UTF-8 (located error otherwise)."""
-    path = Path(path)
+    """A spec file's text, decoded as UTF-8 (located error otherwise); a regular file of
+    at most MAX_BYTES (:mod:`treespec.files`)."""
     try:
-        with path.open("rb") as fh:
-            raw = fh.read(MAX_BYTES + 1)
-    except OSError as exc:
-        issue = Issue(Location(str(path)), "", f"cannot read the spec: {exc.strerror}")
-        raise SpecError(issue) from None
+        raw = read_regular(path, MAX_BYTES, "spec", TreespecError)
+    except TreespecError as exc:
+        raise SpecError(Issue(Location(printable(path)), "", str(exc).split(": ", 1)[-1])) \
+            from None
     return decode_text(raw, str(path))
 
 
@@ -224,6 +244,25 @@ def read_yaml(path: str | Path) -> tuple[Any, SourceMap]:
 
 INCLUDABLE = ("bodies", "scene")
 MAX_INCLUDES = 16
+
+
+def _include_path(base_dir: Path, name: str, smap: SourceMap, i: int) -> Path:
+    """An included file's path: inside the spec's folder (after symbolic links), and there."""
+    try:
+        base = base_dir.resolve()
+        path = (base / name).resolve()
+        inside = path.is_relative_to(base) and path != base
+        exists = path.exists()
+    except (OSError, ValueError):  # a NUL or a surrogate in the name, a loop of links
+        inside = exists = False
+    if not inside:
+        raise SpecError(smap.issue(("include", i), f"'{printable(name)}' is outside the "
+                                   "spec's folder; included files lie beside the spec or "
+                                   "below it"))
+    if not exists:
+        raise SpecError(smap.issue(("include", i), f"included file not found: "
+                                   f"{printable(base_dir / name)}"))
+    return path
 
 
 def merge_includes(data: Any, smap: SourceMap, base_dir: Path) -> bool:
@@ -238,9 +277,7 @@ def merge_includes(data: Any, smap: SourceMap, base_dir: Path) -> bool:
         raise SpecError(smap.issue(("include",), f"include: a list of at most {MAX_INCLUDES} "
                                    "file names, relative to the spec"))
     for i, name in enumerate(names):
-        path = base_dir / name
-        if not path.is_file():
-            raise SpecError(smap.issue(("include", i), f"included file not found: {path}"))
+        path = _include_path(base_dir, name, smap, i)
         sub, ssmap = load_yaml(read_text(path), str(path))
         if not isinstance(sub, dict) or set(sub) - set(INCLUDABLE):
             extra = sorted(set(sub) - set(INCLUDABLE)) if isinstance(sub, dict) else sub

@@ -26,6 +26,7 @@ import numpy as np
 from ..errors import RobotError, SpecError, did_you_mean
 from ..spec.models import MAX_DOF, PointRobotSpec, UrdfRobotSpec
 from ..spec.source import SourceMap
+from .urdf import UrdfProblem, joint_axis, read_urdf
 
 # example-robot-data names -> URDF paths below its robots/ folder
 ROBOTS: dict[str, str] = {
@@ -297,26 +298,29 @@ def _resolve_urdf(spec: UrdfRobotSpec, base_dir: Path, smap: SourceMap) -> tuple
         raise RobotError(smap.issue(("robot", "urdf"), f"unknown robot '{value}'; give a path to "
                                     "a .urdf file or an example-robot-data name"
                                     + did_you_mean(value, ROBOTS)))
-    if not path.is_file():
+    if not path.exists():
         raise RobotError(smap.issue(("robot", "urdf"), f"URDF file not found: {path}"))
     return path.stem, path
 
 
 def _parse_urdf(path: Path, smap: SourceMap):
-    """(Pinocchio's model, the XML root): XML errors first through the standard library
-    (with a line), then Pinocchio's parse."""
-    import xml.etree.ElementTree as ET
-
+    """(Pinocchio's model, the XML root): the file read once and checked
+    (:mod:`treespec.tree.urdf`), then Pinocchio's parse of the same text."""
     import pinocchio as pin
 
+    def fail(why: str) -> RobotError:
+        return RobotError(smap.issue(("robot", "urdf"), f"the URDF does not parse: {path}: "
+                                     f"{why}"))
+
     try:
-        xml = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise RobotError(smap.issue(("robot", "urdf"), f"the URDF does not parse: {path}: "
-                                    f"{exc}")) from None
+        text, xml = read_urdf(path, RobotError)
+    except UrdfProblem as exc:
+        raise fail(str(exc)) from None
+    except RobotError as exc:  # not a regular file, or too large
+        raise RobotError(smap.issue(("robot", "urdf"), str(exc))) from None
     with _captured_stderr() as log:
         try:
-            return pin.buildModelFromUrdf(str(path)), xml
+            return pin.buildModelFromXML(text), xml
         except Exception as exc:  # pinocchio raises ValueError/RuntimeError with C++ text
             text = str(exc).strip() or type(exc).__name__
             failure = text.splitlines()[0]
@@ -324,8 +328,7 @@ def _parse_urdf(path: Path, smap: SourceMap):
         log.seek(0)
         detail = " ".join(line.strip() for line in log.read().splitlines()
                           if line.strip().startswith("Error:"))
-    raise RobotError(smap.issue(("robot", "urdf"), f"the URDF does not parse: {failure}"
-                                + (f" ({detail})" if detail else "")))
+    raise fail(failure + (f" ({detail})" if detail else ""))
 
 
 @contextlib.contextmanager
@@ -368,12 +371,20 @@ def build_urdf_robot(spec: UrdfRobotSpec, base_dir: Path, smap: SourceMap,
     limits = {n: _limits(model, jid, kind, n, path, smap) for n, (jid, kind) in movable.items()}
     _check_mimics(mimics, active, spec.locked, movable, smap)
     joints = []
+    xml_axes = {str(j.get("name")): joint_axis(j) for j in xml.findall("joint")}
     for jname, (jid, kind) in movable.items():
         jm = model.joints[jid]
         axis = _joint_axis(jm)
         if axis is None:
             raise RobotError(smap.issue(("robot", "urdf"), f"{path.name}: joint '{jname}' has "
                                         "a zero axis; give <axis xyz=...> a non-zero vector"))
+        want = xml_axes.get(jname)
+        want = np.array([1.0, 0.0, 0.0]) if want is None else want  # the URDF's default
+        if not np.allclose(axis, want, rtol=0.0, atol=1e-9):
+            raise RobotError(smap.issue(("robot", "urdf"), f"{path.name}: joint '{jname}': "
+                                        f"Pinocchio reads its axis as {axis.round(9).tolist()}"
+                                        f", the file says {want.round(9).tolist()}; write the "
+                                        "unit axis out"))
         lo, hi = limits[jname]
         locked = _locked_value(spec, jname, lo, hi, smap)
         joints.append(Joint(jid, jname, kind, axis, model.jointPlacements[jid].homogeneous,

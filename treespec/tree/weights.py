@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import WeightsError
+from ..files import check_regular, printable
 
 FORMAT = "treespec-weights-2"
 MODES = ("end_to_end", "independent", "single_link", "joint_space", "saved")
@@ -126,11 +127,9 @@ def load_weights(path: str | Path) -> Weights:
     except ImportError:
         raise WeightsError("reading weights needs safetensors: pip install safetensors") from None
     path = Path(path)
-    if not path.is_file():
-        raise WeightsError(f"{path}: no such weights file")
-    if path.stat().st_size > MAX_BYTES:
-        raise WeightsError(f"{path}: {path.stat().st_size} bytes; treespec reads weights files "
-                           f"up to {MAX_BYTES}")
+    if not path.exists() and not path.is_symlink():
+        raise WeightsError(f"{printable(path)}: no such weights file")
+    check_regular(path, MAX_BYTES, "weights", WeightsError)  # no FIFO, device, huge file
     try:
         with safe_open(str(path), framework="numpy") as f:
             meta = f.metadata() or {}
@@ -182,7 +181,7 @@ def _metadata(path: Path, meta: dict, arrays: dict) -> dict:
 def _json(path: Path, meta: dict, key: str, kind: type):
     try:
         value = json.loads(meta[key])
-    except ValueError:
+    except (ValueError, RecursionError):  # deeply nested JSON exhausts the parser's stack
         raise WeightsError(f"{path}: metadata '{key}' is not JSON") from None
     if not isinstance(value, kind):
         raise WeightsError(f"{path}: metadata '{key}' must be a JSON {kind.__name__}")
