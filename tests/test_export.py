@@ -18,6 +18,7 @@ from treespec.backend.codegen import STRICT_FLAGS
 from treespec.backend.collision_c import fast_collisions
 from treespec.backend.learned_c import fast_leaves
 from treespec.cli import cli
+from treespec.errors import NonFiniteError
 
 CC = shutil.which("cc") or shutil.which("gcc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler")
@@ -291,3 +292,88 @@ def test_the_export_is_the_same_without_a_compiler(tmp_path):
     for leaf in ("leaf_learned_hand", "leaf_learned_left", "collision_keep_out"):
         assert f"  return placing2_{leaf}(arg, res, iw, w, mem);" in source, leaf
     assert not (tmp_path / "cache").exists()  # nothing was built
+
+
+@needs_cc
+def test_null_pointers_are_status_3_and_write_nothing(exported):
+    tree, policy, out, _ = exported
+    c = Exported(build_shared(out, tree.name), tree.name, policy.dof)
+    q = np.zeros(policy.dof)
+    qd = np.full(policy.dof, 7.0)
+    ws = ctypes.addressof(c.ws)
+    for f in (c.policy, c.potential):
+        assert f(None, None, qd.ctypes.data, ws) == 3
+        assert f(q.ctypes.data, None, None, ws) == 3
+        assert f(q.ctypes.data, None, qd.ctypes.data, None) == 3
+    assert np.all(qd == 7.0)
+
+
+@needs_cc
+def test_qdot_may_be_q_and_params_may_share_the_output(exported, rng):
+    tree, policy, out, _ = exported
+    c = Exported(build_shared(out, tree.name), tree.name, policy.dof)
+    lo, hi = policy._tree.robot.lower, policy._tree.robot.upper
+    for _ in range(5):
+        q = rng.uniform(np.maximum(lo, -2), np.minimum(hi, 2))
+        rc, want = c(q)
+        assert rc == 0
+        buf = q.copy()  # the result replaces q
+        assert c.policy(buf.ctypes.data, None, buf.ctypes.data, ctypes.addressof(c.ws)) == 0
+        assert np.array_equal(buf, want)
+        if policy.params.size >= policy.dof:  # params read from the array qdot overwrites
+            both = policy.params.defaults.copy()
+            assert c.policy(q.ctypes.data, both.ctypes.data, both.ctypes.data,
+                            ctypes.addressof(c.ws)) == 0
+            assert np.array_equal(both[:policy.dof], want)
+
+
+@needs_cc
+@pytest.mark.parametrize("value", [1e308, -1e308, 1e200, 1e154, 5e-324, -1e-300])
+def test_extreme_parameters_give_the_same_status_in_python_and_c(exported, value):
+    """Every parameter entry set to ``value``: the exported C, Python's C path and the
+    CasADi path give the same status (and the same qd where it is 0)."""
+    tree, policy, out, _ = exported
+    if policy.params.size == 0:
+        pytest.skip("no parameters")
+    c = Exported(build_shared(out, tree.name), tree.name, policy.dof)
+    q = np.clip(np.full(policy.dof, 0.3), policy._tree.robot.lower, policy._tree.robot.upper)
+    for p in policy.params.items.values():
+        pv = policy.params.defaults.copy()
+        pv[p.offset:p.offset + p.size] = value
+        if p.name in policy.params.poses:
+            continue  # a pose's quaternion must be of unit length: refused before any call
+        rc, qd_c = c(q, pv)
+        statuses = []
+        for native in (True, False):
+            py = policy if not native else tree.compile()
+            P = py.parameters(**{p.name: pv[p.offset:p.offset + p.size]})
+            try:
+                qd = py(q, P)
+                statuses.append(0)
+                assert np.allclose(qd, qd_c, rtol=1e-9, atol=1e-12), (p.name, qd, qd_c)
+            except NonFiniteError as exc:
+                statuses.append(exc.status)
+        assert statuses == [rc, rc], (p.name, value, statuses, rc)
+
+
+def test_a_formula_outside_its_domain_is_status_2_everywhere(tmp_path):
+    """log(0) in an expression map makes the metric infinite and the solve 0: status 2 on
+    the C path, the CasADi path and in the exported C, not a quiet qd of 0."""
+    (tmp_path / "s.yaml").write_text(
+        "treespec: 1\nname: logz\nrobot: {dof: 2}\nnodes:\n  e: {parent: root, map: {type: "
+        "expression, expr: ['log(x[0])']}}\nleaves:\n  r: {node: e, type: regularizer}\n"
+        "  a: {node: root, type: posture}\n")
+    tree = load(tmp_path / "s.yaml")
+    for native in (True, False):
+        policy = tree.compile(native=native)
+        with pytest.raises(NonFiniteError) as err:
+            policy(np.zeros(2))
+        assert err.value.status == 2
+        with pytest.raises(NonFiniteError):
+            policy.terms(np.zeros(2))
+        assert np.isfinite(policy(np.array([0.5, 0.1]))).all()
+    if CC is not None:
+        policy.export_c(tmp_path / "c")
+        c = Exported(build_shared(tmp_path / "c", "logz"), "logz", 2)
+        assert c(np.zeros(2))[0] == 2
+        assert c(np.array([0.5, 0.1]))[0] == 0

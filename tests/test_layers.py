@@ -13,7 +13,7 @@ from conftest import ROOT
 PACKAGE = ROOT / "treespec"
 # spec -> tree IR -> back end -> policy -> learning -> applications -> CLI
 LAYERS = [
-    ("spec", ["errors", "_version", "files", "spec"]),
+    ("spec", ["errors", "_version", "files", "arrays", "spec"]),
     ("tree IR", ["tree"]),
     ("back end", ["backend"]),
     ("policy", ["policy"]),

@@ -81,7 +81,7 @@ def test_bad_parameters_are_clear_errors(policy):
         policy(np.zeros(7), targte=[0, 0, 0])
     with pytest.raises(TreespecError, match="'target' has size 3, got 2"):
         policy(np.zeros(7), target=[0, 0])
-    with pytest.raises(TreespecError, match="'target' must be numbers"):
+    with pytest.raises(TreespecError, match="'target' must be real numbers"):
         policy(np.zeros(7), target=["a", "b", "c"])
     Q = np.zeros((5, 7))  # the batch's parameters go through the same checks
     with pytest.raises(TreespecError, match="unknown parameter 'targte'"):

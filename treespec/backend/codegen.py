@@ -193,6 +193,7 @@ def _header_layout(name: str, policy, sizes: dict) -> dict[str, CText]:
                          code(f"#define {P}_SIZE {p.size}")]
     return {
         "NAME": identifier(name), "NAME_UPPER": identifier(N), "NQ": number(policy.dof),
+        "LAST_Q": number(policy.dof - 1),
         "NPARAMS": number(policy.params.size),
         "JOINTS": join("\n", joints), "JOINT_MACROS": join("\n", joint_macros),
         "PARAMS": join("\n", params) if params else code(" *   (none)"),
@@ -202,7 +203,25 @@ def _header_layout(name: str, policy, sizes: dict) -> dict[str, CText]:
         "SPEC_SHA256": comment(policy.manifest.get("spec_sha256", "")),
         "VERSION": comment(policy.manifest.get("treespec_version", "")),
         "DEFAULTS": numbers(policy.params.defaults),
+        "STATE": code(STATE_CACHED if _has_goal_cache(policy) else STATE_NONE),
     }
+
+
+STATE_NONE = """ * The functions allocate nothing, keep all scratch memory in the caller's
+ * workspace and have no mutable state of their own (no static or global
+ * variables): they are re-entrant, and one workspace per thread suffices."""
+STATE_CACHED = """ * The functions allocate nothing and keep their scratch memory in the caller's
+ * workspace. The learned leaves keep one mutable state: a thread-local cache
+ * of their goal's latent image (static __thread / _Thread_local variables,
+ * reused while the goal parameter is unchanged). Calls from several threads
+ * are safe, one workspace per thread; a call from a signal handler that
+ * interrupts a call on the same thread is not. -DTREESPEC_NO_GOAL_CACHE
+ * removes the cache (the goal is then mapped on every call)."""
+
+
+def _has_goal_cache(policy) -> bool:
+    """Whether the deployed C holds a learned leaf's thread-local goal cache."""
+    return "TREESPEC_TLS" in policy.deployed_c().text
 
 
 def generate_c(policy) -> dict[str, str]:
@@ -221,7 +240,8 @@ def generate_c(policy) -> dict[str, str]:
         "nq": policy.dof, "nparams": policy.params.size, "nqdot": policy.dof,
         "workspace": {k: int(values[f"SZ_{k.upper()}"]) for k in ("arg", "res", "iw", "w")},
         "return_codes": {"0": "success", "1": "q or params not finite (qdot zeroed)",
-                         "2": "result not finite (qdot zeroed)"},
+                         "2": "result or root terms not finite (qdot zeroed)",
+                         "3": "q, qdot or ws is NULL (nothing written)"},
     })
     return {
         f"{name}.h": fill_template("policy.h.in", values),

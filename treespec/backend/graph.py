@@ -76,12 +76,26 @@ def kinematics_function(tree: Tree, frames: list[str], extra=()) -> ca.Function:
     return ca.Function(f"{tree.name}_kin", [q, P], outs, SX_OPTS)
 
 
+def resolve(M: ca.SX, p: ca.SX, eps: float) -> ca.SX:
+    """qd = (M_r + eps_r I)^-1 p_r, not finite wherever M_r or p_r is not.
+
+    A formula outside its domain (log(0) in an expression map) gives an infinite
+    metric, whose solve is a finite qd of 0: that would be a silent wrong answer. The
+    result is divided by (sum |M_r| + sum |p_r| < inf), 1 where the terms are finite
+    (qd / 1 is qd, bit for bit) and 0 where they are not, so the policy's status is 2
+    there, in Python and in the exported C alike."""
+    d = M.shape[0]
+    qd = cholesky_solve(M + eps * ca.SX.eye(d), p)
+    finite = ca.sum1(ca.sum2(ca.fabs(M))) + ca.sum1(ca.fabs(p)) < ca.inf
+    return qd / finite
+
+
 def resolve_function(tree: Tree) -> ca.Function:
-    """SX (M_r, p_r) -> qd = (M_r + eps_r I)^-1 p_r."""
+    """SX (M_r, p_r) -> qd = (M_r + eps_r I)^-1 p_r (:func:`resolve`)."""
     d = tree.robot.dof
     M, p = ca.SX.sym("M", d, d), ca.SX.sym("p", d)
-    return ca.Function(f"{tree.name}_resolve", [M, p],
-                       [cholesky_solve(M + tree.regularization * ca.SX.eye(d), p)], SX_OPTS)
+    return ca.Function(f"{tree.name}_resolve", [M, p], [resolve(M, p, tree.regularization)],
+                       SX_OPTS)
 
 
 def forward(tree: Tree, q: Any, P: Any) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -154,7 +168,7 @@ def build_graph(tree: Tree, fixed_only: bool = False) -> Graph:
     p, M = pull_back(tree, {k: t[:2] for k, t in terms.items()}, J_edge, tree.nodes, sym)
     M_r, p_r = M["root"], p["root"]
     if sym is ca.SX:
-        qd = cholesky_solve(M_r + tree.regularization * ca.SX.eye(tree.robot.dof), p_r)
+        qd = resolve(M_r, p_r, tree.regularization)
     else:
         qd = resolve_function(tree)(M_r, p_r)
     phi = sum((t[2] for t in terms.values()), sym(0))

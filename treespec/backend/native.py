@@ -21,6 +21,7 @@ import os
 import platform
 import shlex
 import shutil
+import stat
 import subprocess
 import tempfile
 import threading
@@ -161,7 +162,7 @@ def compile_shared(name: str, source: str, flags: tuple[str, ...]) -> Path:
     key = hashlib.sha256(key_text.encode()).hexdigest()[:20]
     root = cache_dir()
     lib = root / f"{name}-{key}.so"
-    if lib.exists():
+    if _verified(lib):
         return lib
     try:
         root.mkdir(parents=True, exist_ok=True)
@@ -185,13 +186,42 @@ def compile_shared(name: str, source: str, flags: tuple[str, ...]) -> Path:
                                    f"{proc.returncode}){': ' + log if log else ''}; fix or "
                                    "unset CC")
         try:
+            record = Path(tmp) / "record"
+            record.write_text(_record(out))
             os.replace(out, lib)
+            os.replace(record, _record_path(lib))
         except OSError as exc:
             raise NativeBuildError(f"the build cache {root} is not writable ({exc.strerror}): "
                                    "set TREESPEC_CACHE to a writable folder") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return lib
+
+
+def _record_path(lib: Path) -> Path:
+    return lib.with_name(lib.name + ".sha256")
+
+
+def _record(lib: Path) -> str:
+    """The size and sha256 of a library as built: ``<bytes> <hex digest>``."""
+    data = lib.read_bytes()
+    return f"{len(data)} {hashlib.sha256(data).hexdigest()}\n"
+
+
+def _verified(lib: Path) -> bool:
+    """Whether ``lib`` is the library this cache built: a regular file of the size and
+    sha256 recorded beside it when it was built. A truncated, replaced or unrecorded
+    library is built again instead of loaded (loading a damaged one can kill the
+    process with SIGBUS or run what was put there)."""
+    try:
+        st = os.stat(lib, follow_symlinks=False)
+        recorded = _record_path(lib).read_text()[:200].split()
+        if not stat.S_ISREG(st.st_mode) or len(recorded) != 2 or \
+                int(recorded[0]) != st.st_size:
+            return False
+        return _record(lib).split() == recorded
+    except (OSError, ValueError):
+        return False
 
 
 def build_native(fname: str, source: str, sizes: dict[str, int], vector_loops: bool, dof: int,
@@ -211,6 +241,12 @@ def build_native(fname: str, source: str, sizes: dict[str, int], vector_loops: b
     text = native_source(fname, source, sizes, dof, npar)
     quick = _quick_o2(tuple(compiler_command() or ()))
     flags = ("-O3", "-march=native") if vector_loops else ("-O2", *quick)
+    # products and sums rounded one by one, as the export builds them (-std=c99 turns
+    # contraction off; GNU C would fuse a * b + c where the target has FMA, and then a
+    # parameter of 1e308 overflows in one build and not in the other): the statuses and
+    # results of Python's C path and of the exported C are the same. The learned leaves'
+    # kernels fuse in both, by their own pragma (learned_c.CONTRACT_BEGIN).
+    flags = (*flags, "-ffp-contract=off")
     lib = compile_shared(fname, text, (*flags, f"-D{POLICY_ONLY}"))  # the potential left out
     return NativeFunction(lib, fname, dof, npar, dof, defaults)
 
@@ -242,7 +278,11 @@ class NativeFunction:
 
     def __init__(self, lib_path: Path, name: str, n_in: int, n_par: int, n_out: int,
                  defaults: np.ndarray):
-        self._lib = ctypes.CDLL(str(lib_path))
+        try:
+            self._lib = ctypes.CDLL(str(lib_path))
+        except OSError as exc:  # a file system mounted noexec, a library of another machine
+            raise NativeBuildError(f"{lib_path}: the built library cannot be loaded ({exc}); "
+                                   "set TREESPEC_CACHE to another folder") from None
         ptr = ctypes.c_void_p
         self._one = getattr(self._lib, f"{name}_one")
         self._one.argtypes = [ptr, ptr, ptr]
@@ -281,6 +321,11 @@ class NativeFunction:
         Q = np.ascontiguousarray(Q, dtype=float)
         n = Q.shape[0]
         P = np.ascontiguousarray(P, dtype=float)
+        # the C reads N x n_in values of Q and n_par (or N x n_par) of P: check before it does
+        if Q.ndim != 2 or Q.shape[1] != self.n_in or P.shape not in ((self.n_par,),
+                                                                      (n, self.n_par)):
+            raise ValueError(f"many: Q {Q.shape} and P {P.shape} do not fit (N, {self.n_in}) "
+                             f"and ({self.n_par},) or (N, {self.n_par})")
         stride = self.n_par if P.ndim == 2 else 0
         if P.size == 0:
             P = np.zeros(1)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..arrays import REAL_KINDS
 from ..errors import TreespecError, did_you_mean
 from ..files import MiB, open_regular, printable, read_regular
 
@@ -188,7 +189,7 @@ def _npz_arrays(path: Path, fh) -> dict[str, np.ndarray]:
 def _numeric(where: str, a: np.ndarray) -> np.ndarray:
     """A real float or integer array as float64; complex, time, text, object and masked
     arrays are refused (they would be converted to something)."""
-    if a.dtype.kind not in "fiu":
+    if a.dtype.kind not in REAL_KINDS:
         raise DemoError(f"{where}: dtype {a.dtype} is not a real number type (float or "
                         "integer arrays only)")
     return a.astype(float)

@@ -17,6 +17,7 @@ import casadi as ca
 import numpy as np
 
 from .._version import __version__
+from ..arrays import REAL_KINDS, real_array
 from ..backend.blocks import compile_functions
 from ..backend.codegen import DeployedC, deployed_c, export_c
 from ..backend.native import NativeFunction, build_native, usable_cpus
@@ -37,13 +38,18 @@ class Parameters:
     another thread calls with the same object.
     """
 
-    __slots__ = ("_layout", "_vector", "ptr")
+    __slots__ = ("_layout", "_vector", "_ptr")
 
     def __init__(self, layout, vector: np.ndarray):
         self._layout = layout
         self._vector = np.zeros(max(layout.size, 1))  # the C reads at least one value
         self._vector[:layout.size] = vector
-        self.ptr = self._vector.ctypes.data
+        self._ptr = self._vector.ctypes.data  # the C reads here: set once, never from outside
+
+    @property
+    def ptr(self) -> int:
+        """The address of the packed vector (read-only; it lives as long as the object)."""
+        return self._ptr
 
     @property
     def vector(self) -> np.ndarray:
@@ -97,7 +103,21 @@ class Policy:
         self._maps: dict[int, ca.Function] = {}
         # batches of at least 2 x 2048 states on the C path run on this many threads
         # (None: every CPU this process may use; 1: the calling thread only)
-        self.threads: int | None = None
+        self._threads: int | None = None
+
+    @property
+    def threads(self) -> int | None:
+        """Threads for a batch of at least 2 x 2048 states on the C path: None (every CPU
+        this process may use) or a whole number >= 1."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, value: int | None) -> None:
+        if value is not None and (isinstance(value, bool) or not isinstance(
+                value, int | np.integer) or value < 1):
+            raise TreespecError(f"threads must be None or a whole number >= 1, got {value!r} "
+                                f"({type(value).__name__})")
+        self._threads = None if value is None else int(value)
 
     def deployed_c(self) -> DeployedC:
         """The deployed policy's C text (generated once): what the export writes and the
@@ -135,12 +155,7 @@ class Policy:
 
     def _as_q(self, q) -> np.ndarray:
         """q as a float array of shape (dof,), or a TreespecError saying what it is."""
-        try:
-            arr = np.asarray(q, dtype=float)
-        except (TypeError, ValueError):
-            raise TreespecError(f"q must be {self.dof} numbers (joints "
-                                f"{', '.join(self.joint_names)}), got {type(q).__name__}"
-                                ) from None
+        arr = real_array(q, f"q ({self.dof} joints: {', '.join(self.joint_names)})")
         if arr.shape != self._qshape:
             hint = "; for many states use policy.batch" if arr.ndim == 2 else ""
             raise TreespecError(f"q must have shape ({self.dof},), one value per joint "
@@ -163,14 +178,12 @@ class Policy:
             b = native._local.b
         except AttributeError:
             b = native.buffers()
-        try:
-            if q.shape != self._qshape:
-                raise ValueError
-            b.q[:] = q
-        except (AttributeError, TypeError, ValueError):  # a list, a wrong shape, not numbers
-            b.q[:] = self._as_q(q)
+        if type(q) is not np.ndarray or q.shape != self._qshape or \
+                q.dtype.kind not in REAL_KINDS:  # a list, a wrong shape, not real numbers
+            q = self._as_q(q)
+        b.q[:] = q
         if prepared is not None:
-            rc = native._one(b.pq, prepared.ptr, b.pout)
+            rc = native._one(b.pq, prepared._ptr, b.pout)
         elif params:
             b.p[:self.params.size] = self._pvec(params)
             rc = native._one(b.pq, b.pp, b.pout)
@@ -245,11 +258,7 @@ class Policy:
         return out, status.astype(np.intc)
 
     def _as_batch(self, Q) -> np.ndarray:
-        try:
-            arr = np.asarray(Q, dtype=float)
-        except (TypeError, ValueError):
-            raise TreespecError(f"Q must be an array of shape (N, {self.dof}) of numbers") \
-                from None
+        arr = real_array(Q, f"Q (N states x {self.dof} joints)")
         if arr.ndim != 2 or arr.shape[1] != self.dof:
             raise TreespecError(f"Q must have shape (N, {self.dof}), one row per state and "
                                 f"one column per joint; got shape {arr.shape}")
@@ -259,9 +268,15 @@ class Policy:
         if role not in self.functions:
             known = [k for k in self.functions if k.startswith(role.split("_")[0])]
             raise TreespecError(f"no function '{role}'" + did_you_mean(role, known))
-        out = self.functions[role](self._as_q(q), self._pvec(params))
-        out = out if isinstance(out, tuple) else (out,)
-        return tuple(np.asarray(o) for o in out)
+        qv, pv = self._as_q(q), self._pvec(params)
+        if not (np.isfinite(qv).all() and np.isfinite(pv).all()):
+            raise self._nonfinite(1, qv, pv)
+        out = self.functions[role](qv, pv)
+        out = tuple(np.asarray(o) for o in (out if isinstance(out, tuple) else (out,)))
+        if not all(np.isfinite(o).all() for o in out):
+            raise NonFiniteError(f"{role}: " + str(self._nonfinite(2, qv, pv).issues[0].message),
+                                 2)
+        return out
 
     def potential(self, q, **params) -> float:
         """The root potential Phi_r(q) = sum_k Phi_k(psi_k(q))."""

@@ -12,6 +12,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..arrays import real_array
 from ..errors import SpecError, TreespecError, did_you_mean
 from ..spec.source import PathKey, SourceMap
 
@@ -73,10 +74,7 @@ class Params:
         p = self.items.get(name)
         if p is None:
             raise TreespecError(f"unknown parameter '{name}'" + did_you_mean(name, self.items))
-        try:
-            arr = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
-            raise TreespecError(f"parameter '{name}' must be numbers") from None
+        arr = real_array(value, f"parameter '{name}'")
         per_row = states is not None and arr.ndim == 2
         if per_row and arr.shape != (states, p.size):
             raise TreespecError(f"parameter '{name}' per state must have shape "
