@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/treespec demo examples/panda_reach.yaml -o out/demo
+	$(BIN)/treespec demo examples/panda_reach.yaml -o out/demo --force
 
 # the suite writes only into temporary folders (tests/conftest.py), no bytecode either
 test: $(STAMP)

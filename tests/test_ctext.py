@@ -1,9 +1,9 @@
 """Text that reaches generated C: escaped or refused by one module (treespec.backend.ctext).
 
 A URDF's joint names are the untrusted text that the export writes into C (the header
-documents the joint order); a name holding ``*/``, a newline and a directive must stay
-comment text, and a new emitter cannot bypass the escaping by handing a plain string to
-the template filler.
+documents the joint order); a name holding ``*/`` and C code must stay comment text (a
+newline in a name is refused when the URDF is read, test_hostile_files), and a new
+emitter cannot bypass the escaping by handing a plain string to the template filler.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from treespec.backend.ctext import (
 from treespec.errors import ExportError
 
 CC = shutil.which("cc") or shutil.which("gcc")
-EVIL = "j1*/&#10;#include \"evil.h\"&#10;int evil_global;/*"
+EVIL = "j1*/ #include \"evil.h\" int evil_global;/*"
 
 
 def evil_urdf(joint: str = EVIL) -> str:
@@ -56,7 +56,7 @@ def test_urdf_joint_name_cannot_inject_c(tmp_path):
     (tmp_path / "u.urdf").write_text(evil_urdf())
     (tmp_path / "s.yaml").write_text(SPEC)
     policy = load(tmp_path / "s.yaml").compile()
-    assert policy.joint_names[0].startswith("j1*/\n#include")  # the name reached treespec
+    assert policy.joint_names[0].startswith("j1*/ #include")  # the name reached treespec
     result = policy.export_c(tmp_path / "out")
     assert result.built, result.messages
     for name in ("inj.h", "inj.c", "example_main.c"):
@@ -67,7 +67,7 @@ def test_urdf_joint_name_cannot_inject_c(tmp_path):
         assert "evil" not in pre.stdout, name
     header = (tmp_path / "out" / "inj.h").read_text()
     assert "#include \"evil.h\"" not in header
-    assert "j1*\\x2f\\x0a#include \\x22evil.h\\x22" in header  # still readable, escaped
+    assert "j1*\\x2f #include \\x22evil.h\\x22" in header  # still readable, escaped
     assert "#define INJ_Q_J1____INCLUDE__EVIL_H__INT_EVIL_GLOBAL___ 0" in header
 
 

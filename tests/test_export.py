@@ -183,7 +183,7 @@ def test_two_policies_link_into_one_program(tmp_path):
     names = []
     for path in EXAMPLES:
         tree = load(path)
-        tree.compile(native=False).export_c(tmp_path, build=False)
+        tree.compile(native=False).export_c(tmp_path / tree.name, build=False)
         names.append((tree.name, tree.robot.dof))
     main = ['#include <stdio.h>'] + [f'#include "{n}.h"' for n, _ in names]
     main.append("int main(void) {\n  int rc = 0;")
@@ -193,8 +193,9 @@ def test_two_policies_link_into_one_program(tmp_path):
     main.append("  return rc;\n}\n")
     (tmp_path / "both.c").write_text("\n".join(main))
     exe = tmp_path / "both"
-    subprocess.run([CC, *STRICT_FLAGS, "-o", str(exe), str(tmp_path / "both.c"),
-                    *[str(tmp_path / f"{n}.c") for n, _ in names], "-lm"], check=True)
+    subprocess.run([CC, *STRICT_FLAGS, *[f"-I{tmp_path / n}" for n, _ in names], "-o", str(exe),
+                    str(tmp_path / "both.c"), *[str(tmp_path / n / f"{n}.c") for n, _ in names],
+                    "-lm"], check=True)
     proc = subprocess.run([str(exe)], capture_output=True, text=True)
     assert proc.returncode == 0
     assert [line.split()[0] for line in proc.stdout.splitlines()] == [n for n, _ in names]

@@ -65,7 +65,9 @@ def test_concurrent_compiles_share_one_cache(tmp_path):
     assert all(p.returncode == 0 for p in procs), [o[1][-500:] for o in outs]
     assert len({o[0] for o in outs}) == 1
     files = sorted(f.name for f in (tmp_path / "cache").iterdir())
-    assert len(files) == 1 and files[0].endswith(".so"), files
+    # one library and the record of its size and hash that is checked before it is loaded
+    assert len(files) == 2 and files[0].endswith(".so"), files
+    assert files[1] == files[0] + ".sha256", files
 
 
 @pytest.mark.parametrize("cc", ["/bin/false", "/nonexistent/cc", "none"])
@@ -176,7 +178,8 @@ def test_killed_training_leaves_nothing_that_loads_as_complete(sig, train_dir):
     first = _train(train_dir, "--epochs", "2")
     assert first.wait(timeout=120) == 0, first.communicate()[1][-2000:]
     old = load_weights(train_dir / "out" / "weights.safetensors")
-    proc = _train(train_dir)
+    assert _train(train_dir).wait(timeout=120) == 2  # an earlier run's folder: --force
+    proc = _train(train_dir, "--force")
     _wait_for(train_dir / "out" / "checkpoint.safetensors", proc)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)

@@ -445,8 +445,8 @@ def test_cli_train_and_compile(spiral, runner, tmp_path):
                               str(tmp_path / "x")])
     assert bad.exit_code == 2 and "no such file or folder" in bad.stderr
     with pytest.raises(TreespecError, match="needs a leaf of type 'learned'"):
-        train(load(ROOT / "examples" / "planar_reach.yaml"), tmp / "demos.npz", tmp_path,
-              quiet())
+        train(load(ROOT / "examples" / "planar_reach.yaml"), tmp / "demos.npz",
+              tmp_path / "planar", quiet())
 
 
 def test_trim_start_drops_the_slow_beginning():

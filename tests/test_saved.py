@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import copy
 import json
+import multiprocessing
+import pickle
 import shutil
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +42,7 @@ def test_a_moved_saved_policy_rebuilds_the_same_policy(tmp_path, rng):
     names = sorted(p.name for p in (tmp_path / "elsewhere").iterdir())
     assert {"spec.yaml", "robot.urdf", "manifest.json", "policy.casadi"} <= set(names)
     manifest = json.loads((tmp_path / "elsewhere" / "manifest.json").read_text())
-    assert set(manifest["files"]) == set(names) - {"manifest.json"}
+    assert set(manifest["files"]) == set(names) - {"manifest.json", ".treespec-output"}
     Q = rng.uniform(-1, 1, (50, 3))
     assert np.array_equal(policy.batch(Q), loaded.batch(Q))
     assert np.array_equal(policy(Q[0], goal=[0.3, 0.3, 0]), loaded(Q[0], goal=[0.3, 0.3, 0]))
@@ -65,6 +69,28 @@ def test_a_learned_policy_keeps_its_weights_and_its_disabled_leaves(tmp_path, rn
     Q = rng.uniform(-0.5, 0.5, (30, 2))
     assert np.array_equal(policy.batch(Q), loaded.batch(Q))
     assert np.array_equal(policy(Q[0], goal=[0.1, 0.0]), loaded(Q[0], goal=[0.1, 0.0]))
+    for copied in (pickle.loads(pickle.dumps(policy)), copy.deepcopy(policy)):
+        # trained weights and the disabled leaf travel with a pickled or copied policy
+        assert "leaf_other" not in copied.functions
+        assert np.array_equal(policy.batch(Q), copied.batch(Q))
+        assert copied.manifest == policy.manifest
+
+
+def _norm_of_batch(policy, Q):
+    return policy.batch(Q), policy.threads, policy.backend
+
+
+def test_a_policy_goes_to_a_process_pool_and_back(rng):
+    """A spawned worker (nothing inherited) receives the policy pickled and answers alike."""
+    policy = treespec.load(ROOT / "examples" / "planar_reach.yaml").compile()
+    policy.threads = 1
+    Q = rng.uniform(-1, 1, (20, 3))
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        out, threads, backend = pool.submit(_norm_of_batch, policy, Q).result(timeout=300)
+    assert np.array_equal(out, policy.batch(Q))
+    assert threads == 1 and backend == policy.backend
+    back = pickle.loads(pickle.dumps(policy))
+    assert back is not policy and np.array_equal(back.batch(Q), out)
 
 
 def test_untrained_learned_leaves_are_saved_as_they_are(tmp_path):

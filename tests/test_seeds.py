@@ -44,7 +44,7 @@ def test_the_kept_seed_has_the_lowest_rollout_error(tmp_path, workers):
     assert [c[0] for c in result.candidates] == [0, 1, 2]
     assert result.weights == tmp_path / "out" / "weights.safetensors"
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
-        "loss.csv", "loss.png", "run.json", "seeds.csv", "weights.safetensors"]
+        ".treespec-output", "loss.csv", "loss.png", "run.json", "seeds.csv", "weights.safetensors"]
     import torch
 
     threads = torch.get_num_threads()

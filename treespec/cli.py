@@ -32,6 +32,9 @@ def reports_errors(fn):
             for issue in exc.issues:
                 click.echo(f"{issue}", err=True)
             sys.exit(EXIT_USAGE)
+        except KeyboardInterrupt:  # outputs are written whole or not at all
+            click.echo("treespec: interrupted; nothing half-written was left", err=True)
+            sys.exit(EXIT_INTERRUPTED)
         except OSError as exc:  # unwritable output directory, full disk, ...
             where = f"{exc.filename}: " if exc.filename else ""
             click.echo(f"{where}{exc.strerror or exc}; choose a folder you can write to "
@@ -92,6 +95,14 @@ def _steps(duration: float, dt: float) -> None:
 
 
 spec_arg = click.argument("spec", type=click.Path(dir_okay=False, path_type=Path))
+force_opt = click.option("--force", is_flag=True,
+                         help="replace what an earlier treespec command wrote into OUT")
+
+
+def _files(values) -> list[Path]:
+    """The arguments of a repeatable option that name files (the others are values)."""
+    return [Path(v) for v in values if v and not v[0].isdigit() and v[0] not in "-+.,"
+            and "," not in v]
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -144,17 +155,26 @@ def info(spec: Path) -> None:
               help="trained weights (treespec train) to bake into the policy")
 @click.option("--no-check-spec", "no_check", is_flag=True,
               help="use weights trained for other learned leaves or another tree above them")
+@force_opt
 @reports_errors
-def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_check: bool) -> None:
+def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_check: bool,
+                force: bool) -> None:
     """Compile SPEC and write the policy to OUT (with manifest.json)."""
+    from .files import check_output_folder
     from .policy.compiled import load
 
-    policy = load(spec).compile(weights=weights, native=False, check_spec=not no_check)
+    tree = load(spec)
+    check_output_folder(out, "treespec compile", [*tree.input_files(), weights], force)
+    policy = tree.compile(weights=weights, native=False, check_spec=not no_check)
     if target == "casadi":
-        policy.save(out)
+        from .policy.saved import save_policy
+
+        save_policy(policy, out, force, [weights])
         click.echo(f"wrote {out}/ ({len(policy.functions)} CasADi functions, manifest.json)")
         return
-    result = policy.export_c(out)
+    from .backend.codegen import export_c
+
+    result = export_c(policy, out, force=force, inputs=[weights])
     click.echo(f"wrote {out}/: " + ", ".join(p.name for p in result.files))
     for message in result.messages:
         click.echo(message)
@@ -199,11 +219,12 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_che
               help="s, the selection rollouts' horizon")
 @click.option("--select-tolerance", type=POSITIVE, default=0.03, show_default=True,
               help="a goal reached: within this distance (m, or about rad for axes)")
+@click.option("--force", is_flag=True, help="replace an earlier training's files in OUT")
 @reports_errors
 def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, batch_size, lr,
           lr_schedule, weight_decay, metric_penalty, seed, seeds, workers, rollout_iterations,
           single_link, precision, compile_, device,
-          resume, select_starts, select_duration, select_tolerance) -> None:
+          resume, select_starts, select_duration, select_tolerance, force) -> None:
     """Train SPEC's learned leaves on demonstrations; write OUT/weights.safetensors."""
     from .policy.compiled import load
 
@@ -225,13 +246,19 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
         starts = parse_starts([str(select_starts)], tree.robot.dof)
         config.snapshot_every = config.checkpoint_every
     path = _demos_path(tree, demos)
+    from .files import check_output_folder
+
+    check_output_folder(out, "treespec train", [*tree.input_files(), path, select_starts],
+                        force or resume, also=("weights.safetensors", "checkpoint.safetensors",
+                                               "loss.csv", "loss.png", "run.json",
+                                               "selection.csv", "rollout.csv", "seeds.csv"))
     from .learn.data import build_training_data
 
     loaded = _load_demos(tree, path)  # read once: for the report and for training
     _report_barriers(tree, loaded)
     try:
         result = run_train(tree, path, out, config, build_training_data(tree, loaded),
-                           resume=resume)
+                           resume=resume, force=force)
     except KeyboardInterrupt:
         click.echo(f"interrupted: {out / 'checkpoint.safetensors'} holds the best weights so "
                    "far, marked as an unfinished run; continue with --resume", err=True)
@@ -362,20 +389,25 @@ def _load_demos(tree, path: Path | None):
               help="use weights trained for other learned leaves or another tree above them")
 @click.option("--explain", is_flag=True, help="also write explain.csv and explain.png: along "
               "the first rollout, each leaf's share of the root metric and each goal's distance")
+@force_opt
 @reports_errors
 def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, out,
-                no_check, explain) -> None:
+                no_check, explain, force) -> None:
     """Integrate qd = pi(q) from one or many starts; write trajectories and plots."""
     from .apps.evaluate import parse_params, parse_starts, run_rollout
     from .policy.compiled import load
 
     _steps(duration, dt)
+    from .files import check_output_folder
+
     tree = load(spec)
+    inputs = [weights, demos, *_files(q0)]
+    check_output_folder(out, "treespec rollout", [*tree.input_files(), *inputs], force)
     policy = tree.compile(weights=weights, check_spec=not no_check)
     starts = parse_starts(list(q0), tree.robot.dof)
     summary = run_rollout(tree, policy, starts, duration, dt, method,
                           parse_params(list(params), tree.params), out, _load_demos(tree, demos),
-                          frame, explain)
+                          frame, explain, force, inputs)
     click.echo(f"{summary['starts']} rollouts x {summary['steps']} {method} steps of {dt} s; "
                f"wrote " + ", ".join(summary["files"]))
 
@@ -394,18 +426,24 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
               required=True)
 @click.option("--no-check-spec", "no_check", is_flag=True,
               help="use weights trained for other learned leaves or another tree above them")
+@force_opt
 @reports_errors
-def evaluate_cmd(spec, weights, demos, starts, duration, dt, tolerance, out, no_check) -> None:
+def evaluate_cmd(spec, weights, demos, starts, duration, dt, tolerance, out, no_check,
+                 force) -> None:
     """Position and orientation error against DEMOS; success rate from novel starts."""
     from .apps.evaluate import parse_starts, run_evaluate
     from .policy.compiled import load
 
     _steps(duration, dt)
+    from .files import check_output_folder
+
     tree = load(spec)
+    inputs = [weights, demos, *_files(starts)]
+    check_output_folder(out, "treespec evaluate", [*tree.input_files(), *inputs], force)
     policy = tree.compile(weights=weights, check_spec=not no_check)
     Q0 = parse_starts(list(starts), tree.robot.dof) if starts else None
     report = run_evaluate(tree, policy, _load_demos(tree, demos), Q0, duration, dt, tolerance,
-                          out)
+                          out, force, inputs)
     click.echo(f"position error {report['position_error']:.4f} m, orientation error "
                f"{report['orientation_error']:.4f} rad over {len(report['demos'])} demos")
     if report["success_rate"] is not None:
@@ -431,6 +469,10 @@ def spheres(robot: str, out: Path | None, overshoot: float, coverage: float, lin
     from .tree.geometry.spheres import bodies_yaml, fit_robot
 
     model = _robot_of(robot)
+    if out is not None:
+        from .files import check_output_file
+
+        check_output_file(out, _robot_files(robot, model))
     t0 = time.perf_counter()
     fits = fit_robot(model, overshoot, coverage, list(links) or None, seed)
     seconds = time.perf_counter() - t0
@@ -445,8 +487,20 @@ def spheres(robot: str, out: Path | None, overshoot: float, coverage: float, lin
     if out is None:
         click.echo(text, nl=False)
     else:
-        out.write_text(text)
+        from .files import write_file
+
+        write_file(out, text, _robot_files(robot, model))
         click.echo(f"wrote {out}")
+
+
+def _robot_files(value: str, robot) -> list[Path]:
+    """The files ``treespec spheres`` reads: the spec, the URDF and its meshes."""
+    files = [Path(value)] if value.endswith((".yaml", ".yml")) else []
+    if robot.urdf_path is not None:
+        files.append(Path(robot.urdf_path))
+        files += [Path(g.meshPath) for g in robot.collision_model("spheres").geometryObjects
+                  if g.meshPath]
+    return files
 
 
 def _robot_of(value: str):
@@ -482,10 +536,14 @@ def schema() -> None:
 def view(spec: Path, q: str, params, out: Path) -> None:
     """Draw the robot of SPEC at a configuration, its body spheres and the scene (PNG)."""
     from .apps.evaluate import parse_params, parse_starts
+    from .apps.figures import check_figure_name
     from .apps.view import draw_scene
+    from .files import check_output_file
     from .policy.compiled import load
 
+    check_figure_name(out)
     tree = load(spec)
+    check_output_file(out, tree.input_files())
     if tree.robot.model is None:
         raise TreespecError("treespec view draws URDF robots; this spec is a point system")
     start = parse_starts([q], tree.robot.dof)[0]
@@ -500,10 +558,15 @@ def view(spec: Path, q: str, params, out: Path) -> None:
 @reports_errors
 def graph(spec: Path, out: Path) -> None:
     """Draw SPEC's transform tree (root, task nodes, leaves) to a PNG."""
+    from .apps.figures import check_figure_name
     from .apps.plots import draw_tree
+    from .files import check_output_file
     from .policy.compiled import load
 
-    draw_tree(load(spec), out)
+    check_figure_name(out)
+    tree = load(spec)
+    check_output_file(out, tree.input_files())
+    draw_tree(tree, out)
     click.echo(f"wrote {out}")
 
 
@@ -514,13 +577,14 @@ def graph(spec: Path, out: Path) -> None:
 @click.option("--duration", type=POSITIVE, default=6.0, show_default=True,
               help="rollout length (s)")
 @click.option("--dt", type=POSITIVE, default=0.01, show_default=True, help="RK4 step (s)")
+@force_opt
 @reports_errors
-def demo(spec: Path, out: Path, duration: float, dt: float) -> None:
+def demo(spec: Path, out: Path, duration: float, dt: float, force: bool) -> None:
     """Compile SPEC, save it, and roll it out from the posture's rest (or q = 0)."""
     from .apps.demo import run_demo
 
     _steps(duration, dt)
-    for line in run_demo(spec, out, duration, dt):
+    for line in run_demo(spec, out, duration, dt, force):
         click.echo(line)
 
 

@@ -22,7 +22,7 @@ def start_configuration(tree) -> np.ndarray:
     return np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
 
 
-def run_demo(spec: Path, out: Path, duration: float, dt: float):
+def run_demo(spec: Path, out: Path, duration: float, dt: float, force: bool = False):
     """Yield the demo's report lines."""
     t0 = time.perf_counter()
     tree = load(spec)
@@ -30,7 +30,7 @@ def run_demo(spec: Path, out: Path, duration: float, dt: float):
     elapsed = time.perf_counter() - t0
     yield tree.summary()
     yield f"compiled in {elapsed:.2f} s (backend: {policy.backend})"
-    policy.save(out)
+    policy.save(out, force=force)
     yield f"wrote {out}/: " + ", ".join(sorted(p.name for p in out.iterdir()))
     q0 = start_configuration(tree)
     traj = rollout(policy, q0, duration, dt, method="rk4")

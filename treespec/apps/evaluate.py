@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import TreespecError, did_you_mean
-from ..files import MiB, printable, read_regular
+from ..files import MiB, OutputFolder, printable, read_regular
 from .rollout import MAX_STARTS, rollout
 
 MAX_STARTS_FILE = 64 * MiB  # a .npy or .csv file of starts
@@ -86,33 +86,43 @@ def parse_params(values: list[str], layout) -> dict[str, list[float]]:
 
 
 def run_rollout(tree, policy, starts, duration, dt, method, params, out: Path,
-                demos=None, frame: str | None = None, explain: bool = False) -> dict:
+                demos=None, frame: str | None = None, explain: bool = False,
+                force: bool = False, inputs=()) -> dict:
+    """Roll out from ``starts`` and write ``out``: a new or empty folder, or one treespec
+    wrote before (``force``), written whole or not at all and never over an input."""
     from .metrics import frame_poses
-    from .plots import plot_joints, plot_paths
 
-    out.mkdir(parents=True, exist_ok=True)
-    traj = rollout(policy, starts, duration, dt, method, **params)
-    t = np.arange(traj.shape[0]) * dt
-    arrays = {"t": t, "q": traj, "joint_names": np.array(tree.robot.joint_names)}
-    files = []
+    out = Path(out)
     if tree.robot.model is not None:
         frame = frame or default_frame(tree)
         if frame not in tree.robot.frame_names:
             raise TreespecError(f"--frame: unknown frame '{frame}'"
                                 + did_you_mean(frame, tree.robot.frame_names))
-        P, quats = frame_poses(tree.robot, frame, traj)
-        arrays.update(position=P, quaternion=quats, frame=np.array(frame))
-        demo_paths = [frame_poses(tree.robot, frame, d.q)[0] for d in demos or []]
-        pvec = tree.params.pack(params) if params else tree.params.defaults
-        files.append(plot_paths(P, out / "path.png", demo_paths, tree.scene, pvec=pvec))
-    np.savez(out / "rollout.npz", **arrays)
-    files.append(plot_joints(t, traj, tree.robot.joint_names, out / "joints.png",
-                             tree.robot.lower, tree.robot.upper))
-    if explain:  # the first start's rollout, at most 500 samples of it
-        files += explain_rollout(tree, policy, traj[:, 0], dt, params, out,
-                                 max(1, traj.shape[0] // 500))
-    return {"steps": traj.shape[0] - 1, "starts": traj.shape[1], "files":
-            [str(out / "rollout.npz"), *map(str, files)]}
+    with OutputFolder(out, "treespec rollout", [*tree.input_files(), *inputs],
+                      force) as staged:
+        traj = rollout(policy, starts, duration, dt, method, **params)
+        t = np.arange(traj.shape[0]) * dt
+        arrays = {"t": t, "q": traj, "joint_names": np.array(tree.robot.joint_names)}
+        files = [staged / "rollout.npz"]
+        if tree.robot.model is not None and frame is not None:
+            from .plots import plot_paths
+
+            P, quats = frame_poses(tree.robot, frame, traj)
+            arrays.update(position=P, quaternion=quats, frame=np.array(frame))
+            demo_paths = [frame_poses(tree.robot, frame, d.q)[0] for d in demos or []]
+            pvec = tree.params.pack(params) if params else tree.params.defaults
+            files.append(plot_paths(P, staged / "path.png", demo_paths, tree.scene,
+                                    pvec=pvec))
+        np.savez(staged / "rollout.npz", **arrays)
+        from .plots import plot_joints
+
+        files.append(plot_joints(t, traj, tree.robot.joint_names, staged / "joints.png",
+                                 tree.robot.lower, tree.robot.upper))
+        if explain:  # the first start's rollout, at most 500 samples of it
+            files += explain_rollout(tree, policy, traj[:, 0], dt, params, staged,
+                                     max(1, traj.shape[0] // 500))
+    return {"steps": traj.shape[0] - 1, "starts": traj.shape[1], "traj": traj,
+            "files": [str(out / Path(f).name) for f in files]}
 
 
 def explain_rollout(tree, policy, traj: np.ndarray, dt: float, params: dict, out: Path,
@@ -144,7 +154,8 @@ def explain_rollout(tree, policy, traj: np.ndarray, dt: float, params: dict, out
     return [csv, png]
 
 
-def run_evaluate(tree, policy, demos, starts, duration, dt, tolerance, out: Path) -> dict:
+def run_evaluate(tree, policy, demos, starts, duration, dt, tolerance, out: Path,
+                 force: bool = False, inputs=()) -> dict:
     from .metrics import score_demonstrations, success_from
     from .scene import CollisionChecker
 
@@ -161,6 +172,7 @@ def run_evaluate(tree, policy, demos, starts, duration, dt, tolerance, out: Path
         "success_rate": float(np.mean([o.success for o in outcomes])) if outcomes else None,
         "outcomes": [o.as_dict() for o in outcomes],
     }
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps(report, indent=2) + "\n")
+    with OutputFolder(out, "treespec evaluate", [*tree.input_files(), *inputs],
+                      force) as staged:
+        (staged / "metrics.json").write_text(json.dumps(report, indent=2) + "\n")
     return report

@@ -35,6 +35,7 @@ from pathlib import Path
 import casadi as ca
 
 from ..errors import ExportError
+from ..files import OutputFolder
 from .blocks import deploy_functions
 from .collision_c import frames_size, kernel_prefix, kernel_source
 from .ctext import CText, code, comment, fill_template, identifier, join, mangle, number, numbers
@@ -265,25 +266,32 @@ def test_build(directory: Path, name: str, cc: list[str]) -> tuple[bool, str]:
     return proc.returncode == 0, proc.stderr.strip()
 
 
-def export_c(policy, directory: str | Path, build: bool = True) -> ExportResult:
-    """Write the C export of ``policy`` into ``directory`` and test-build it."""
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    files = []
-    for fname, text in generate_c(policy).items():
-        (directory / fname).write_text(text)
-        files.append(directory / fname)
-    result = ExportResult(directory, files, find_compiler(), False)
+def export_c(policy, directory: str | Path, build: bool = True, force: bool = False,
+             inputs=()) -> ExportResult:
+    """Write the C export of ``policy`` into ``directory`` and test-build it: a new or
+    empty folder, or one treespec wrote before (``force``), written whole or not at all
+    and never over an input (the spec, its includes, the URDF, ``inputs``)."""
+    target = Path(directory)
+    tree = getattr(policy, "_tree", None)
+    sources = [*(tree.input_files() if tree is not None else ()), *inputs]
+    texts = generate_c(policy)
+    result = ExportResult(target, [target / f for f in texts], find_compiler(), False)
+    failure = None
+    with OutputFolder(target, "treespec compile --target c", sources, force) as staged:
+        for fname, text in texts.items():
+            (staged / fname).write_text(text)
+        if build and result.compiler is not None:
+            ok, log = test_build(staged, policy.name, compiler_command() or [])
+            failure = None if ok else log.replace(str(staged), str(target))
     if not build:
         return result
     if result.compiler is None:
         result.messages.append("no C compiler found (set CC): the sources are written but "
                                "could not be test-built")
         return result
-    ok, log = test_build(directory, policy.name, compiler_command() or [])
-    if not ok:
-        raise ExportError(f"{directory / (policy.name + '.c')}: the generated C does not build "
-                          f"with {result.compiler} {' '.join(STRICT_FLAGS)}:\n{log}")
+    if failure is not None:  # the sources stay written, to read the compiler's complaint
+        raise ExportError(f"{target / (policy.name + '.c')}: the generated C does not build "
+                          f"with {result.compiler} {' '.join(STRICT_FLAGS)}:\n{failure}")
     result.built = True
     result.messages.append(f"test-built with {result.compiler} {' '.join(STRICT_FLAGS)}")
     return result

@@ -33,6 +33,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..errors import TreespecError
+from ..files import write_mark
 from ._torch import torch
 from .data import build_training_data
 from .demos import load_spec_demos
@@ -118,12 +119,13 @@ def train_seeds(train, clear, tree, demos_path, out, config, data=None):
         data = build_training_data(tree, load_spec_demos(tree, demos_path))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    write_mark(out, "treespec train")
     clear(out)
     seeds = [config.seed + i for i in range(config.seeds)]
     configs = [replace(config, seed=s, seeds=1, progress=False, workers=None) for s in seeds]
     workers = worker_count(config, len(seeds))
     threads = max(1, torch.get_num_threads() // workers)
-    with tempfile.TemporaryDirectory(prefix=".seeds-", dir=out) as tmp:
+    with tempfile.TemporaryDirectory(prefix=".part-seeds-", dir=out) as tmp:
         dirs = [Path(tmp) / f"seed-{s}" for s in seeds]
         mine = list(range(0, len(seeds), workers))  # this process's share
         futures = {}
@@ -162,6 +164,7 @@ def train_seeds(train, clear, tree, demos_path, out, config, data=None):
             if path.is_file():
                 os.replace(path, out / path.name)
     _write_candidates(out / "seeds.csv", seeds, results, best)
+    write_mark(out, "treespec train")
     chosen = results[best]
     return replace(chosen, weights=out / chosen.weights.name,
                    seconds=time.perf_counter() - t0,

@@ -22,6 +22,7 @@ import numpy as np
 from pydantic import ValidationError
 
 from ..errors import TreespecError
+from ..files import check_output_folder, write_mark
 from ..spec.models import TrainSpec
 from ..tree.weights import Weights, load_weights, save_weights, weights_key
 from . import rollout_phase
@@ -338,18 +339,24 @@ def _write_run(out: Path, state: _State, config, status: str,
     tmp = out / ".run.json.part"
     tmp.write_text(json.dumps(info, indent=2) + "\n")
     os.replace(tmp, out / "run.json")
+    write_mark(out, "treespec train")
 
 
 def train(tree, demos_path: str | Path | None, out: str | Path, config: TrainConfig | None = None,
-          data: TrainingData | None = None, resume: bool = False) -> TrainResult:
+          data: TrainingData | None = None, resume: bool = False,
+          force: bool = False) -> TrainResult:
     """Train ``tree``'s learned leaves (or the joint-space MLP) and write ``out``/weights.
 
     Every ``checkpoint_every`` epochs ``out/checkpoint.safetensors`` holds the best
     weights so far (marked unfinished) and the state ``resume=True`` continues from.
     Files are written under temporary names and renamed; a new run first removes the
     files of an earlier one in ``out``. Ctrl-C writes a checkpoint, then stops.
+    ``out`` is new or empty, or holds an earlier training (``force`` or ``resume``); it
+    never holds the demonstrations or the spec, nor lies inside the demonstrations' folder.
     """
     config = config or TrainConfig.from_spec(tree.source.spec)
+    check_output_folder(out, "treespec train", [*tree.input_files(), demos_path],
+                        force or resume, also=OUTPUTS)
     if config.mode not in MODES:
         raise TreespecError(f"unknown mode '{config.mode}'; known: {', '.join(MODES)}")
     if config.seeds > 1:
@@ -361,6 +368,7 @@ def train(tree, demos_path: str | Path | None, out: str | Path, config: TrainCon
         return train_seeds(train, _clear_outputs, tree, demos_path, out, config, data)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    write_mark(out, "treespec train")
     t_start = time.perf_counter()
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)

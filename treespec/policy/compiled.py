@@ -22,9 +22,11 @@ from ..backend.blocks import compile_functions
 from ..backend.codegen import DeployedC, deployed_c, export_c
 from ..backend.native import NativeFunction, build_native, usable_cpus
 from ..errors import NativeBuildError, NonFiniteError, TreespecError, TreespecWarning, did_you_mean
-from ..spec import load_spec
+from ..files import read_regular
+from ..spec import load_spec, load_spec_text
 from ..tree.build import Tree, build_tree
-from ..tree.weights import apply_weights, load_weights, weights_key
+from ..tree.urdf import MAX_URDF_BYTES
+from ..tree.weights import apply_weights, load_weights, save_weights, tree_weights, weights_key
 from .saved import cross_check, read_saved, save_policy
 
 
@@ -313,14 +315,27 @@ class Policy:
         return list(names)
 
     # ------------------------------------------------------------- storage
-    def save(self, directory: str | Path) -> Path:
+    def save(self, directory: str | Path, force: bool = False) -> Path:
         """Write the policy as data: its spec, URDF and weights, every CasADi Function
-        (for use without treespec) and ``manifest.json`` (see :mod:`treespec.policy.saved`)."""
-        return save_policy(self, directory)
+        (for use without treespec) and ``manifest.json`` (see :mod:`treespec.policy.saved`).
+        ``directory`` is new or empty, or was written by treespec before (``force=True``
+        replaces it); it is written whole or not at all."""
+        return save_policy(self, directory, force)
 
-    def export_c(self, directory: str | Path, build: bool = True):
-        """Write the dependency-free C99 export (see :mod:`treespec.backend.codegen`)."""
-        return export_c(self, directory, build)
+    def export_c(self, directory: str | Path, build: bool = True, force: bool = False):
+        """Write the dependency-free C99 export (see :mod:`treespec.backend.codegen`) into
+        a new or empty folder, or one treespec wrote before (``force=True``)."""
+        return export_c(self, directory, build, force)
+
+    def __reduce__(self):
+        """Pickling and deep copies send the policy's data (its merged spec, its URDF's
+        text, its weights as safetensors bytes) and rebuild it from them on the other side,
+        as :func:`load_policy` does; no compiled code or CasADi object is pickled."""
+        tree = self._tree
+        if tree is None:
+            raise TreespecError("this policy was not compiled from a tree and cannot be "
+                                "pickled or copied")
+        return (_rebuild, (policy_state(self),))
 
     def __repr__(self) -> str:
         return (f"Policy('{self.name}', dof={self.dof}, params={list(self.params.items)}, "
@@ -344,6 +359,49 @@ def build_manifest(tree) -> dict:
         "leaves": {n: {"type": leaf.type, "node": leaf.node} for n, leaf in tree.leaves.items()},
         "collision": {n: [p.name(g.spheres) for p in g.pairs] for n, g in tree.groups.items()},
     }
+
+
+def policy_state(policy: Policy) -> dict:
+    """What :func:`_rebuild` needs to make ``policy`` again: text and bytes only."""
+    import tempfile
+
+    tree = policy._tree
+    state = {"spec": tree.source.text, "file": tree.source.source.file,
+             "urdf": None if tree.robot.urdf_path is None else
+             read_regular(tree.robot.urdf_path, MAX_URDF_BYTES, "URDF"),
+             "weights": None, "native": policy._native is not None,
+             "threads": policy.threads, "manifest": policy.manifest}
+    if any(leaf.learnable for leaf in tree.leaves.values()):
+        with tempfile.TemporaryDirectory(prefix="treespec-copy-") as tmp:
+            state["weights"] = save_weights(Path(tmp) / "w.safetensors",
+                                            tree_weights(tree)).read_bytes()
+    return state
+
+
+def _rebuild(state: dict) -> Policy:
+    """The policy of a :func:`policy_state` (an unpickled or deep-copied policy)."""
+    import atexit
+    import shutil
+    import tempfile
+
+    folder = Path(tempfile.mkdtemp(prefix="treespec-copy-"))  # the tree reads its URDF later
+    atexit.register(shutil.rmtree, folder, True)
+    urdf = None
+    if state["urdf"] is not None:
+        urdf = folder / "robot.urdf"
+        urdf.write_bytes(state["urdf"])
+    tree = build_tree(load_spec_text(state["spec"], state["file"], folder), urdf)
+    if state["weights"] is not None:
+        path = folder / "weights.safetensors"
+        path.write_bytes(state["weights"])
+        tree = tree.copy()
+        apply_weights(tree, load_weights(path), path)
+    policy = assemble(tree, state["native"])
+    policy.threads = state["threads"]
+    if policy.manifest != state["manifest"]:
+        raise TreespecError(f"{policy.name}: the rebuilt policy differs from the one sent "
+                            "(another treespec version on the receiving side?)")
+    return policy
 
 
 def assemble(tree: Tree, native: bool = True) -> Policy:

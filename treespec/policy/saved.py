@@ -23,7 +23,7 @@ import re
 from pathlib import Path
 
 from ..errors import TreespecError
-from ..files import open_regular, read_regular
+from ..files import OutputFolder, open_regular, read_regular
 from ..spec import load_spec_text
 from ..spec.source import load_yaml, read_text
 from ..tree.build import build_tree
@@ -50,29 +50,33 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def save_policy(policy, directory: str | Path) -> Path:
-    """Write ``policy`` into ``directory`` (see the module's docstring)."""
+def save_policy(policy, directory: str | Path, force: bool = False, inputs=()) -> Path:
+    """Write ``policy`` into ``directory`` (see the module's docstring): a new or empty
+    folder, or one treespec wrote before (``force``); it is written whole or not at all,
+    and never over the files the policy was read from (or ``inputs``)."""
     tree = policy._tree
     if tree is None:
         raise TreespecError("this policy was not compiled from a tree and cannot be saved")
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    (directory / SPEC).write_text(tree.source.text, encoding="utf-8")
-    files = [SPEC]
-    if tree.robot.urdf_path is not None:
-        (directory / URDF).write_bytes(Path(tree.robot.urdf_path).read_bytes())
-        files.append(URDF)
-    if any(leaf.learnable for leaf in tree.leaves.values()) or any(
-            s.type == "learned" for s in tree.source.spec.leaves.values()):
-        save_weights(directory / WEIGHTS, tree_weights(tree))
-        files.append(WEIGHTS)
-    for role, f in policy.functions.items():
-        f.save(str(directory / f"{role}.casadi"))
-        files.append(f"{role}.casadi")
-    manifest = dict(policy.manifest, functions=sorted(policy.functions),
-                    files={name: _sha256(directory / name) for name in files})
-    (directory / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
-    return directory
+    target = Path(directory)
+    with OutputFolder(target, "treespec compile", [*tree.input_files(), *inputs],
+                      force) as directory:
+        (directory / SPEC).write_text(tree.source.text, encoding="utf-8")
+        files = [SPEC]
+        if tree.robot.urdf_path is not None:
+            (directory / URDF).write_bytes(read_regular(tree.robot.urdf_path, MAX_FILE,
+                                                        "URDF", SavedPolicyError))
+            files.append(URDF)
+        if any(leaf.learnable for leaf in tree.leaves.values()) or any(
+                s.type == "learned" for s in tree.source.spec.leaves.values()):
+            save_weights(directory / WEIGHTS, tree_weights(tree))
+            files.append(WEIGHTS)
+        for role, f in policy.functions.items():
+            f.save(str(directory / f"{role}.casadi"))
+            files.append(f"{role}.casadi")
+        manifest = dict(policy.manifest, functions=sorted(policy.functions),
+                        files={name: _sha256(directory / name) for name in files})
+        (directory / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
+    return target
 
 
 def _manifest(directory: Path) -> dict:

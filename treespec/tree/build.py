@@ -73,6 +73,16 @@ class Tree:
                  for n, node in self.nodes.items()}  # scene and groups are read-only
         return replace(self, nodes=nodes, leaves={k: copy.copy(v) for k, v in self.leaves.items()})
 
+    def input_files(self) -> list[Path]:
+        """The files this tree was read from: the spec, its includes and the URDF (an
+        output must never replace one of them)."""
+        smap = self.source.source
+        names = [smap.file, *smap.files.values()]
+        files = [Path(n) for n in names if n and not n.startswith("<")]
+        if self.robot.urdf_path is not None:
+            files.append(Path(self.robot.urdf_path))
+        return list(dict.fromkeys(files))
+
     def summary(self) -> str:
         lines = [f"policy '{self.name}': robot {self.robot.summary()}",
                  f"  q: {', '.join(self.robot.joint_names)}",
