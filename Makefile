@@ -30,7 +30,9 @@ lint: $(STAMP)
 	$(BIN)/mypy treespec
 
 schema: $(STAMP)
-	$(BIN)/treespec schema > schemas/treespec.schema.json
+	$(BIN)/python -c "import pathlib, treespec.spec as s; t = s.schema_json(); \
+	  [pathlib.Path(p).write_text(t) for p in ('schemas/treespec.schema.json', \
+	   'treespec/spec/treespec.schema.json')]"
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_compile.py

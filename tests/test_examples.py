@@ -33,8 +33,9 @@ def test_example_validates_and_compiles(path, runner, tmp_path):
 
 
 def test_schema_file_is_current():
-    stored = (ROOT / "schemas" / "treespec.schema.json").read_text()
-    assert stored == schema_json(), "schemas/ is stale: run `make schema`"
+    for path in ("schemas/treespec.schema.json", "treespec/spec/treespec.schema.json"):
+        stored = (ROOT / path).read_text()  # the second is what `treespec schema` prints
+        assert stored == schema_json(), f"{path} is stale: run `make schema`"
 
 
 def test_schema_command_prints_schema(runner):

@@ -8,6 +8,7 @@ import ast
 import subprocess
 import sys
 
+import pytest
 from conftest import ROOT
 
 PACKAGE = ROOT / "treespec"
@@ -145,3 +146,38 @@ def test_each_layer_imports_without_the_layers_above():
                               timeout=300)
         assert proc.returncode == 0, f"{label}: {proc.stderr[-2000:]}"
         assert mine, label
+
+
+HEAVY = ("numpy", "casadi", "pinocchio", "pydantic", "yaml", "rich", "torch", "matplotlib",
+         "mujoco", "viser", "ray", "rosbags", "treespec.backend", "treespec.learn")
+PROBE = """
+import json, sys
+sys.argv = ["treespec", *{argv!r}]
+import treespec
+from treespec.cli import cli
+try:
+    cli(prog_name="treespec")
+except SystemExit as exc:
+    assert exc.code in (0, None), exc.code
+print(json.dumps(sorted(m for m in {heavy!r} if m in sys.modules)))
+"""
+
+
+@pytest.mark.parametrize("argv,allowed", [
+    ([], ()), (["--help"], ()), (["schema"], ()), (["train", "--help"], ()),
+    (["validate", "examples/planar_reach.yaml"], ("numpy", "casadi", "pinocchio", "pydantic",
+                                                   "yaml")),
+])
+def test_light_commands_import_only_what_they_use(argv, allowed):
+    """Start-up time: `import treespec`, --help and schema import none of the heavy
+    modules (docs/performance.md#start-up); validate needs no back end, torch or plots."""
+    import json
+
+    code = PROBE.format(argv=argv, heavy=HEAVY) if argv else \
+        f"import sys, json, treespec; print(json.dumps(sorted(m for m in {HEAVY!r} " \
+        "if m in sys.modules)))"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=ROOT, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    loaded = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert set(loaded) <= set(allowed), loaded

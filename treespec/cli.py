@@ -116,9 +116,10 @@ def cli() -> None:
 @reports_errors
 def validate(spec: Path) -> None:
     """Check SPEC and print a one-screen summary."""
-    from .policy.compiled import load
+    from .spec import load_spec  # the tree layer only: no back end to import
+    from .tree.build import build_tree
 
-    tree = load(spec)
+    tree = build_tree(load_spec(spec))
     click.echo(tree.summary())
     click.echo(f"{spec}: valid")
 
@@ -132,9 +133,10 @@ def info(spec: Path) -> None:
     from rich.table import Table
 
     from .backend.blocks import compile_functions
-    from .policy.compiled import load
+    from .spec import load_spec
+    from .tree.build import build_tree
 
-    tree = load(spec)
+    tree = build_tree(load_spec(spec))
     click.echo(tree.summary())
     table = Table("function", "instructions", "inputs", "outputs", title="compiled functions")
     for f in compile_functions(tree).values():
@@ -521,6 +523,10 @@ def _robot_of(value: str):
 @cli.command()
 def schema() -> None:
     """Print the JSON schema of the spec format."""
+    stored = Path(__file__).parent / "spec" / "treespec.schema.json"  # `make schema` writes it
+    if stored.is_file():  # (a test keeps it equal to the models' schema)
+        click.echo(stored.read_text(encoding="utf-8"), nl=False)
+        return
     from .spec import schema_json
 
     click.echo(schema_json(), nl=False)

@@ -44,7 +44,7 @@ NonNegative = Annotated[float, Field(ge=0)]
 class Model(BaseModel):
     # NaN and infinity are refused in every number of a spec (YAML reads .nan and .inf);
     # the few fields where infinity means something say so with LimitValue
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, defer_build=True)
 
 
 LimitValue = Annotated[float, AllowInfNan(True)]  # +-inf: unbounded; NaN refused in robot.py
