@@ -3,7 +3,10 @@
 The suite writes only into temporary folders: the C build cache, matplotlib's and
 torch's compile caches point into one made for the session (before any test imports
 matplotlib or torch), hypothesis keeps no database, and a run that leaves a
-file in the checkout or in the user's cache folders fails.
+file in the checkout or in the cache folders of a home fails. The home is one made for
+the session (HOME points there for the tests and every process they start), so a write
+that escaped the redirection is found there, and what other processes of the user
+write into the real home's caches meanwhile is not blamed on the tests.
 """
 
 from __future__ import annotations
@@ -30,6 +33,11 @@ atexit.register(shutil.rmtree, SESSION_TMP, ignore_errors=True)
 for _var, _sub in (("TREESPEC_CACHE", "treespec"), ("MPLCONFIGDIR", "matplotlib"),
                    ("TORCHINDUCTOR_CACHE_DIR", "inductor"), ("TRITON_CACHE_DIR", "triton")):
     os.environ[_var] = str(SESSION_TMP / _sub)
+REAL_HOME = os.environ.get("HOME", "")
+SESSION_HOME = SESSION_TMP / "home"
+SESSION_HOME.mkdir()
+os.environ["HOME"] = str(SESSION_HOME)
+os.environ["XDG_CACHE_HOME"] = str(SESSION_HOME / ".cache")
 
 # the same examples on every run: a failure in CI is one a developer can reproduce
 settings.register_profile("treespec", derandomize=True, print_blob=True, database=None)
@@ -58,7 +66,7 @@ def _checkout_state() -> set[str] | None:
     try:
         proc = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all",
                                "--ignored"], cwd=ROOT, capture_output=True, text=True,
-                              timeout=60)
+                              timeout=60, env=dict(os.environ, HOME=REAL_HOME))
     except (OSError, subprocess.TimeoutExpired):
         return None
     if proc.returncode != 0:
@@ -68,12 +76,13 @@ def _checkout_state() -> set[str] | None:
             and not any(c in p.split("/") for c in CACHES)}
 
 
-USER_CACHES = [Path.home() / ".cache" / name for name in ("treespec", "matplotlib", "torch")]
+USER_CACHES = [SESSION_HOME / ".cache" / name for name in ("treespec", "matplotlib", "torch")]
 
 
 def _user_cache_state() -> set[str]:
-    """Every file (with its size and time) under the user's caches that the suite could
-    reach if it did not point them elsewhere."""
+    """Every file (with its size and time) under the session home's caches: where the
+    suite would write if it did not point the caches elsewhere (no other process uses
+    this home)."""
     out = set()
     for root in USER_CACHES:
         if root.is_dir():

@@ -256,3 +256,25 @@ def test_weights_survive_harmless_edits_of_the_spec(train_dir):
     forced = run_limited([sys.executable, "-m", "treespec.cli", "compile", str(goal),
                           "--weights", str(weights), "--no-check-spec", "-o", "c"], train_dir)
     assert forced.returncode == 0, forced.stderr[-2000:]
+
+
+def test_the_cache_check_sees_only_what_the_tests_wrote(tmp_path):
+    """The suite's home is its own: a write by another process into its user's cache is
+    not seen, one that escaped the suite's redirection is (then removed again)."""
+    import conftest
+
+    assert Path.home() == conftest.SESSION_HOME
+    before = conftest._user_cache_state()
+    other = dict(os.environ, HOME=str(tmp_path), TREESPEC_CACHE="")  # another user process
+    subprocess.run([sys.executable, "-c", "from pathlib import Path; p = Path.home() / "
+                    "'.cache' / 'treespec'; p.mkdir(parents=True); (p / 'lib.so').write_text('x')"],
+                   env=other, check=True)
+    assert (tmp_path / ".cache" / "treespec" / "lib.so").exists()
+    assert conftest._user_cache_state() == before
+    escaped = conftest.SESSION_HOME / ".cache" / "treespec" / "escaped.so"
+    escaped.parent.mkdir(parents=True, exist_ok=True)
+    escaped.write_text("x")
+    try:
+        assert any("escaped.so" in f for f in conftest._user_cache_state() - before)
+    finally:
+        escaped.unlink()

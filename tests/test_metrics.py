@@ -145,7 +145,7 @@ def test_rollout_and_evaluate_commands(runner, tmp_path):
     assert bad.exit_code == 2 and "each start needs 7 joint values" in bad.stderr
     bad = runner.invoke(cli, ["rollout", str(spec), "--q0", ",".join(["0"] * 7), "--param",
                               "tgt=1,2,3", "-o", str(tmp_path / "x")])
-    assert bad.exit_code == 2 and "NAME one of ['target'" in bad.stderr
+    assert bad.exit_code == 2 and "unknown parameter 'tgt'; known: target" in bad.stderr
 
 
 def test_rollout_explain_writes_leaf_shares_and_goal_distances(runner, tmp_path):

@@ -11,6 +11,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import pytest
 from conftest import tree_from_text
 
 import treespec
@@ -100,3 +101,53 @@ def test_untrained_learned_leaves_are_saved_as_they_are(tmp_path):
     loaded = treespec.load_policy(tmp_path / "p", native=False)
     q = np.array([0.2, -0.1])
     assert np.array_equal(policy(q), loaded(q))
+
+
+def test_untrained_learned_leaves_are_named_and_recorded(tmp_path, rng):
+    """A policy built with initial weights warns once, naming the learned leaves, and says
+    so in its manifest and C header; trained weights are recorded by tensor hash and run,
+    also through a saved folder; a hand-designed policy says nothing."""
+    import warnings
+
+    from treespec.errors import TreespecWarning
+    from treespec.tree.weights import arrays_sha256
+
+    tree = tree_from_text(SPEC)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        policy = tree.compile(native=False)
+    untrained = [w for w in caught if issubclass(w.category, TreespecWarning)]
+    assert len(untrained) == 1 and "flow, other" in str(untrained[0].message)
+    assert "initial (untrained)" in str(untrained[0].message)
+    assert policy.manifest["weights"] == {"state": "initial"}
+    result = policy.export_c(tmp_path / "c0", build=False)
+    assert " * Learned leaves' weights: initial (untrained)." in \
+        (result.directory / "saved_learned.h").read_text()
+    policy.save(tmp_path / "p0")
+    with pytest.warns(TreespecWarning, match="flow, other hold their initial"):
+        again = treespec.load_policy(tmp_path / "p0", native=False)
+    assert again.manifest["weights"] == {"state": "initial"}
+
+    (tmp_path / "s.yaml").write_text(SPEC)
+    t = np.linspace(0, 2, 40)
+    save_demos_npz(tmp_path / "d.npz", ["q0", "q1"],
+                   [(t, np.stack([np.exp(-t) * 0.5, np.exp(-t) * 0.2], 1))])
+    config = TrainConfig.from_spec(tree.source.spec, epochs=2, mode="independent")
+    config.progress = False
+    run = train(treespec.load(tmp_path / "s.yaml"), tmp_path / "d.npz", tmp_path / "w", config)
+    weights = load_weights(run.weights)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # trained: no warning
+        trained = treespec.load(tmp_path / "s.yaml").compile(weights=run.weights, native=False)
+        plain = treespec.load(ROOT / "examples" / "planar_reach.yaml").compile(native=False)
+    record = trained.manifest["weights"]
+    assert record == {"state": "trained", "sha256": arrays_sha256(weights.arrays),
+                      "run": weights.run, "epoch": weights.epoch, "complete": True}
+    assert plain.manifest["weights"] is None
+    header = (trained.export_c(tmp_path / "c1", build=False).directory /
+              "saved_learned.h").read_text()
+    assert f"trained, tensors sha256 {record['sha256']}, run {weights.run}" in header
+    trained.save(tmp_path / "p1")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert treespec.load_policy(tmp_path / "p1", native=False).manifest["weights"] == record

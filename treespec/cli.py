@@ -210,6 +210,9 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_che
 @click.option("--precision", type=click.Choice(["float64", "float32"]), default=None,
               help="the type the training computes in; the weights are float64 either way "
               "(default the spec's train.precision)")
+@click.option("--threads", type=Number(1, open_low=False, integer=True, high=256), default=None,
+              help="torch threads of the training (default the spec's train.threads, 1; "
+              "recorded in run.json)")
 @click.option("--compile/--no-compile", "compile_", default=None,
               help="torch.compile the loss (default: the spec's train.compile)")
 @click.option("--device", default="cpu", show_default=True, help="cpu, or cuda[:N] when available")
@@ -225,7 +228,7 @@ def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_che
 @reports_errors
 def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, batch_size, lr,
           lr_schedule, weight_decay, metric_penalty, seed, seeds, workers, rollout_iterations,
-          single_link, precision, compile_, device,
+          single_link, precision, threads, compile_, device,
           resume, select_starts, select_duration, select_tolerance, force) -> None:
     """Train SPEC's learned leaves on demonstrations; write OUT/weights.safetensors."""
     from .policy.compiled import load
@@ -240,7 +243,7 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
                                    seed=seed, seeds=seeds, workers=workers,
                                    rollout_iterations=rollout_iterations,
                                    single_link=single_link, precision=precision,
-                                   compile=compile_, device=device)
+                                   threads=threads, compile=compile_, device=device)
     starts = None
     if select_starts is not None:
         from .apps.evaluate import parse_starts
@@ -407,6 +410,9 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
     check_output_folder(out, "treespec rollout", [*tree.input_files(), *inputs], force)
     policy = tree.compile(weights=weights, check_spec=not no_check)
     starts = parse_starts(list(q0), tree.robot.dof)
+    from .apps.evaluate import warn_outside_limits
+
+    warn_outside_limits(tree, starts)
     summary = run_rollout(tree, policy, starts, duration, dt, method,
                           parse_params(list(params), tree.params), out, _load_demos(tree, demos),
                           frame, explain, force, inputs)
@@ -444,6 +450,10 @@ def evaluate_cmd(spec, weights, demos, starts, duration, dt, tolerance, out, no_
     check_output_folder(out, "treespec evaluate", [*tree.input_files(), *inputs], force)
     policy = tree.compile(weights=weights, check_spec=not no_check)
     Q0 = parse_starts(list(starts), tree.robot.dof) if starts else None
+    if Q0 is not None:
+        from .apps.evaluate import warn_outside_limits
+
+        warn_outside_limits(tree, Q0, "--starts")
     report = run_evaluate(tree, policy, _load_demos(tree, demos), Q0, duration, dt, tolerance,
                           out, force, inputs)
     click.echo(f"position error {report['position_error']:.4f} m, orientation error "

@@ -86,8 +86,12 @@ class TreespecWarning(UserWarning):
 
 def did_you_mean(name: str, known: Iterable[str]) -> str:
     """Return ``"; known: a, b"`` plus a close match suggestion, for error texts."""
-    known = list(known)
+    known = list(dict.fromkeys(known))
     close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
     hint = f"; did you mean '{close[0]}'?" if close else ""
-    listing = ", ".join(known) if len(known) <= 12 else ", ".join(known[:12]) + ", ..."
+    if len(known) <= 12:
+        listing = ", ".join(known)
+    else:  # the twelve most like the name, so that a long list is not cut before them
+        nearest = difflib.get_close_matches(name, known, n=12, cutoff=0.0)
+        listing = ", ".join(nearest) + f", ... ({len(known)} in all)"
     return f"; known: {listing}{hint}"

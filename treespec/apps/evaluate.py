@@ -65,13 +65,36 @@ def parse_starts(values: list[str], dof: int) -> np.ndarray:
     return Q
 
 
+def warn_outside_limits(tree, Q: np.ndarray, what: str = "--q0") -> None:
+    """One warning for the starts that lie outside the joint limits (degrees typed as
+    radians, a wrong joint order): the joint-limit leaves push back from there."""
+    import warnings
+
+    from ..errors import TreespecWarning
+
+    lo, hi = tree.robot.lower, tree.robot.upper
+    outside = (Q < lo - 1e-9) | (Q > hi + 1e-9)
+    if not outside.any():
+        return
+    i, j = (int(k) for k in np.argwhere(outside)[0])
+    hint = " (degrees? q is in rad)" if abs(Q[i, j]) > 2 * np.pi else ""
+    warnings.warn(f"{what}: {int(outside.any(1).sum())} of {len(Q)} starts lie outside the "
+                  f"joint limits; start {i}: {tree.robot.joint_names[j]} = {Q[i, j]:g}, "
+                  f"limits [{lo[j]:g}, {hi[j]:g}]{hint}", TreespecWarning, stacklevel=2)
+
+
 def parse_params(values: list[str], layout) -> dict[str, list[float]]:
     out = {}
     for v in values:
         name, sep, rest = v.partition("=")
-        if not sep or name not in layout.items:
+        if not layout.items:
+            raise TreespecError(f"--param {v!r}: this spec has no runtime parameters")
+        if not sep:
             raise TreespecError(f"--param {v!r}: expected NAME=V1,V2,... with NAME one of "
-                                f"{list(layout.items)}")
+                                f"{', '.join(layout.items)}")
+        if name not in layout.items:
+            raise TreespecError(f"--param {v!r}: unknown parameter '{name}'"
+                                + did_you_mean(name, layout.items))
         try:
             out[name] = [float(x) for x in rest.split(",")]
         except ValueError:

@@ -36,6 +36,7 @@ import casadi as ca
 
 from ..errors import ExportError
 from ..files import OutputFolder
+from ..tree.weights import describe_weights
 from .blocks import deploy_functions
 from .collision_c import frames_size, kernel_prefix, kernel_source
 from .ctext import CText, code, comment, fill_template, identifier, join, mangle, number, numbers
@@ -203,6 +204,7 @@ def _header_layout(name: str, policy, sizes: dict) -> dict[str, CText]:
         "SZ_IW": number(sizes["iw"] + 1), "SZ_W": number(sizes["w"] + 1),
         "SPEC_SHA256": comment(policy.manifest.get("spec_sha256", "")),
         "VERSION": comment(policy.manifest.get("treespec_version", "")),
+        "WEIGHTS": comment(describe_weights(policy.manifest.get("weights"))),
         "DEFAULTS": numbers(policy.params.defaults),
         "STATE": code(STATE_CACHED if _has_goal_cache(policy) else STATE_NONE),
     }

@@ -128,8 +128,8 @@ def load_demos(path: str | Path, robot, locked=(), window: int = 9, order: int =
         demos.append(Demo(name, t, q, qd))
     if not demos:
         raise DemoError(f"{path}: no demonstrations found (an .npz needs 'joint_names' and "
-                        "'demo<i>_t', 'demo<i>_q' for each demonstration i; a folder needs "
-                        "*.csv files)")
+                        "'demo<i>_t', 'demo<i>_q' for each demonstration i, or the 't' and "
+                        "'q' of a treespec rollout; a folder needs *.csv files)")
     return demos
 
 
@@ -203,6 +203,8 @@ def _npz_demos(path: Path, data: dict[str, np.ndarray]):
         raise DemoError(f"{path}: joint_names must be a 1-D array of strings, found "
                         f"{names.dtype} of shape {names.shape}")
     joints = [str(j) for j in names]
+    if "q" in data and "t" in data and not any(k.startswith("demo") for k in data):
+        return _rollout_demos(path, joints, data)
     ids = sorted({k[4:].split("_")[0] for k in data if k.startswith("demo")},
                  key=lambda i: (not i.isdigit(), int(i) if i.isdigit() else 0, i))
     out = []
@@ -214,6 +216,18 @@ def _npz_demos(path: Path, data: dict[str, np.ndarray]):
         out.append((where, joints, _numeric(f"{where}_t", data[f"demo{i}_t"]),
                     _numeric(f"{where}_q", data[f"demo{i}_q"]), qd))
     return out
+
+
+def _rollout_demos(path: Path, joints: list[str], data: dict[str, np.ndarray]):
+    """The trajectories of a ``treespec rollout`` file (``t`` (T,), ``q`` (T, N, dof)) as N
+    demonstrations (``q`` (T, dof): one)."""
+    t, q = _numeric(f"{path}:t", data["t"]), _numeric(f"{path}:q", data["q"])
+    if q.ndim == 2:
+        q = q[:, None, :]
+    if t.ndim != 1 or q.ndim != 3 or q.shape[0] != t.shape[0] or q.shape[2] != len(joints):
+        raise DemoError(f"{path}: 't' {t.shape} and 'q' {q.shape} are not a rollout's "
+                        f"(T,) and (T, N, {len(joints)} joints)")
+    return [(f"{path}:rollout{i}", joints, t, q[:, i], None) for i in range(q.shape[1])]
 
 
 def _read_csv(f: Path):

@@ -122,9 +122,10 @@ def train_seeds(train, clear, tree, demos_path, out, config, data=None):
     write_mark(out, "treespec train")
     clear(out)
     seeds = [config.seed + i for i in range(config.seeds)]
-    configs = [replace(config, seed=s, seeds=1, progress=False, workers=None) for s in seeds]
     workers = worker_count(config, len(seeds))
-    threads = max(1, torch.get_num_threads() // workers)
+    threads = max(1, config.threads // workers)  # each process's share
+    configs = [replace(config, seed=s, seeds=1, progress=False, workers=None, threads=threads)
+               for s in seeds]
     with tempfile.TemporaryDirectory(prefix=".part-seeds-", dir=out) as tmp:
         dirs = [Path(tmp) / f"seed-{s}" for s in seeds]
         mine = list(range(0, len(seeds), workers))  # this process's share

@@ -73,6 +73,7 @@ class TrainConfig:
     rollout_lr: float = _spec("rollout_lr")
     rollout_warmup: float = _spec("rollout_warmup")
     precision: str = _spec("precision")
+    threads: int = _spec("threads")
     device: str = "cpu"
     lam: dict[str, float] = _spec(SPEC_NAMES["lam"])  # lambda_k by task node
     metric_penalty: float = _spec("metric_penalty")
@@ -333,7 +334,8 @@ def _write_run(out: Path, state: _State, config, status: str,
                rollout_error: float | None = None) -> None:
     info = {"run": state.run, "spec_key": state.key, "mode": config.mode, "status": status,
             "epoch": state.epoch, "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
-            "seed": config.seed}
+            "seed": config.seed, "threads": torch.get_num_threads(),
+            "precision": config.precision}
     if rollout_error is not None:
         info["rollout_error"] = rollout_error if np.isfinite(rollout_error) else None
     tmp = out / ".run.json.part"
@@ -343,6 +345,20 @@ def _write_run(out: Path, state: _State, config, status: str,
 
 
 def train(tree, demos_path: str | Path | None, out: str | Path, config: TrainConfig | None = None,
+          data: TrainingData | None = None, resume: bool = False,
+          force: bool = False) -> TrainResult:
+    """Train ``tree``'s learned leaves on ``config.threads`` torch threads (restored after);
+    see :func:`_train`."""
+    config = config or TrainConfig.from_spec(tree.source.spec)
+    before = torch.get_num_threads()
+    torch.set_num_threads(config.threads)
+    try:
+        return _train(tree, demos_path, out, config, data, resume, force)
+    finally:
+        torch.set_num_threads(before)
+
+
+def _train(tree, demos_path: str | Path | None, out: str | Path, config: TrainConfig | None = None,
           data: TrainingData | None = None, resume: bool = False,
           force: bool = False) -> TrainResult:
     """Train ``tree``'s learned leaves (or the joint-space MLP) and write ``out``/weights.

@@ -26,7 +26,15 @@ from ..files import read_regular
 from ..spec import load_spec, load_spec_text
 from ..tree.build import Tree, build_tree
 from ..tree.urdf import MAX_URDF_BYTES
-from ..tree.weights import apply_weights, load_weights, save_weights, tree_weights, weights_key
+from ..tree.weights import (
+    apply_weights,
+    load_weights,
+    save_weights,
+    tree_weights,
+    untrained_leaves,
+    weights_key,
+    weights_record,
+)
 from .saved import cross_check, read_saved, save_policy
 
 
@@ -358,6 +366,7 @@ def build_manifest(tree) -> dict:
                   for n, node in tree.nodes.items()},
         "leaves": {n: {"type": leaf.type, "node": leaf.node} for n, leaf in tree.leaves.items()},
         "collision": {n: [p.name(g.spheres) for p in g.pairs] for n, g in tree.groups.items()},
+        "weights": weights_record(tree),
     }
 
 
@@ -409,6 +418,12 @@ def assemble(tree: Tree, native: bool = True) -> Policy:
     built by the back end (cached); a build that fails is one warning naming the cause,
     and the policy then runs on CasADi's virtual machine."""
     functions, manifest = compile_functions(tree), build_manifest(tree)
+    untrained = untrained_leaves(tree)
+    if untrained:
+        warnings.warn(f"the learned leaves {', '.join(untrained)} hold their initial "
+                      "(untrained) weights: their part of the policy is arbitrary; train "
+                      "them (treespec train) and compile with --weights", TreespecWarning,
+                      stacklevel=4)
     if not native:
         return Policy(tree, functions, manifest)
     deployed = deployed_c(tree)
@@ -433,6 +448,9 @@ def compile_policy(tree: Tree, weights: str | Path | None = None, native: bool =
     once and cached) when a C compiler is available.
     """
     if weights is not None:
+        if not any(s.type == "learned" for s in tree.source.spec.leaves.values()):
+            raise TreespecError(f"{weights}: the spec '{tree.name}' has no learned leaves, so "
+                                "there is nothing to set weights for; leave the weights out")
         tree = tree.copy()
         loaded = load_weights(weights)
         if not loaded.complete:

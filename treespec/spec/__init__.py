@@ -31,13 +31,86 @@ class LoadedSpec:
     text: str = ""  # the spec's text (a saved policy keeps it)
 
 
+def _members(t: Any) -> list[tuple[Any, str | None]]:
+    """The members of a union type with their tags (a ``type`` literal or a Tag)."""
+    import types
+    import typing
+
+    from pydantic import BaseModel, Tag
+
+    out = []
+    for arg in typing.get_args(t):
+        tag = None
+        if typing.get_origin(arg) is typing.Annotated:
+            tag = next((m.tag for m in arg.__metadata__ if isinstance(m, Tag)), None)
+            arg = typing.get_args(arg)[0]
+        if isinstance(arg, type) and issubclass(arg, BaseModel) and "type" in arg.model_fields:
+            literal = typing.get_args(arg.model_fields["type"].annotation)
+            tag = tag or (str(literal[0]) if literal else None)
+        if arg is not type(None) and not isinstance(arg, types.NoneType):
+            out.append((arg, tag))
+    return out
+
+
+def _step(t: Any, part: Any) -> Any:
+    """The type found at ``part`` (a field, a key, an index or a union's tag) of ``t``."""
+    import types
+    import typing
+
+    from pydantic import BaseModel
+
+    origin = typing.get_origin(t)
+    if origin is typing.Annotated:
+        return _step(typing.get_args(t)[0], part)
+    if isinstance(t, type) and issubclass(t, BaseModel):
+        field = t.model_fields.get(part) if isinstance(part, str) else None
+        return None if field is None else field.annotation
+    if origin is dict:
+        return typing.get_args(t)[1]
+    if origin in (list, tuple):
+        return typing.get_args(t)[0]
+    if origin in (typing.Union, types.UnionType):
+        members = _members(t)
+        tagged = [m for m, tag in members if tag is not None and tag == part]
+        if tagged:
+            return tagged[0]
+        for member, _ in members:
+            found = _step(member, part)
+            if found is not None:
+                return found
+    return None
+
+
+def known_fields(loc: tuple) -> list[str]:
+    """The field names a spec allows where ``loc`` (pydantic's location of an unknown
+    field) ends; [] where that is not one model."""
+    from pydantic import BaseModel
+
+    t: Any = Spec
+    for part in loc[:-1]:
+        t = _step(t, part)
+        if t is None:
+            return []
+    while True:  # a union member or an Annotated wrapper around the model itself
+        import typing
+
+        if typing.get_origin(t) is typing.Annotated:
+            t = typing.get_args(t)[0]
+            continue
+        break
+    if isinstance(t, type) and issubclass(t, BaseModel):
+        return list(t.model_fields)
+    return []
+
+
 def _pydantic_issues(exc: ValidationError, smap: SourceMap) -> list[Issue]:
     issues = []
     for err in exc.errors(include_url=False):
         path = smap.resolve(err["loc"])
         msg, at_key = err["msg"], err["type"] == "extra_forbidden"
         if err["type"] == "extra_forbidden":
-            msg = f"unknown field '{err['loc'][-1]}'"
+            name, fields = str(err["loc"][-1]), known_fields(tuple(err["loc"]))
+            msg = f"unknown field '{name}'" + (did_you_mean(name, fields) if fields else "")
             path = (*path, err["loc"][-1]) if err["loc"][-1] not in path[-1:] else path
         elif err["type"] == "missing":
             msg = f"missing required field '{err['loc'][-1]}'"

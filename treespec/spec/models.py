@@ -412,6 +412,10 @@ class TrainSpec(Model):
         "rollouts from the demonstrations' starts follow them best (or, for trees that "
         "cannot be rolled out in torch, the lowest validation loss); side by side, one "
         "per core; docs/learning.md#seeds")
+    threads: Annotated[int, Field(ge=1, le=256)] = Field(
+        1, description="torch threads of the training (of each seed's process): 1, because "
+        "the learned leaves' steps are small and torch's threads wait for each other when "
+        "another process keeps a core busy (docs/performance.md#training-threads)")
     precision: Literal["float64", "float32"] = Field(
         "float64", description="the floating-point type the training computes in: float32 "
         "steps take about half as long as float64's on CPU; the weights are saved, and the "

@@ -62,6 +62,9 @@ class Tree:
     source: LoadedSpec
     scene: dict[str, SceneObject] = field(default_factory=dict)
     groups: dict[str, CollisionGroup] = field(default_factory=dict)  # collision leaves
+    # which weights the learned leaves hold: None, the initial (untrained) ones, else the
+    # file's record {"sha256", "run", "epoch", "complete"} (tree.weights.apply_weights)
+    weights_from: dict | None = None
 
     def task_nodes(self) -> list[Node]:
         """Every node but the root, parents before children."""

@@ -232,6 +232,39 @@ def apply_weights(tree, weights: Weights, path: str | Path, check_spec: bool = T
     for name in weights.disabled:
         leaf = tree.leaves.pop(name)
         tree.nodes[leaf.node].leaves.remove(name)
+    tree.weights_from = None if weights.extra.get("initial") == "true" else {
+        "sha256": arrays_sha256({k: np.ascontiguousarray(v, dtype=np.float64)
+                                 for k, v in weights.arrays.items()}),
+        "run": weights.run, "epoch": weights.epoch, "complete": weights.complete}
+
+
+def untrained_leaves(tree) -> list[str]:
+    """The learned leaves of ``tree`` when they hold their initial weights, else []."""
+    if tree.weights_from is not None:
+        return []
+    return [n for n, leaf in tree.leaves.items() if leaf.learnable]
+
+
+def weights_record(tree) -> dict | None:
+    """Which weights the learned leaves hold, for a manifest: {"state": "initial"}, or
+    {"state": "trained", "sha256" (of the tensors), "run", "epoch", "complete"}; None
+    without learned leaves."""
+    if not any(leaf.learnable for leaf in tree.leaves.values()):
+        return None
+    if tree.weights_from is None:
+        return {"state": "initial"}
+    return {"state": "trained", **tree.weights_from}
+
+
+def describe_weights(record: dict | None) -> str:
+    """A :func:`weights_record` as one line (the C header's)."""
+    if record is None:
+        return "none (no learned leaves)"
+    if record.get("state") != "trained":
+        return "initial (untrained)"
+    state = "" if record.get("complete", True) else ", an unfinished run's checkpoint"
+    return (f"trained, tensors sha256 {record.get('sha256', '')}, run "
+            f"{record.get('run') or '(unnamed)'}, epoch {record.get('epoch')}{state}")
 
 
 def tree_weights(tree, mode: str = "saved") -> Weights:
@@ -245,4 +278,9 @@ def tree_weights(tree, mode: str = "saved") -> Weights:
             arrays.update({f"{name}.{k}": v for k, v in leaf.weights.items()})
             leaves[name] = {"node": leaf.node, "dim": leaf.dim,
                             "shapes": {k: list(v.shape) for k, v in leaf.weights.items()}}
-    return Weights(arrays, weights_key(tree), mode, leaves, list(disabled))
+    w = tree.weights_from
+    if w is None:  # a saved policy keeps saying that its leaves were never trained
+        return Weights(arrays, weights_key(tree), mode, leaves, list(disabled),
+                       extra={"initial": "true"})
+    return Weights(arrays, weights_key(tree), mode, leaves, list(disabled), run=w["run"],
+                   complete=w["complete"], epoch=w["epoch"])

@@ -1,0 +1,136 @@
+"""What a new user meets in the first hour: messages that say what to do, and the
+round trips they try (issue 31, "a first hour without surprises")."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hostile import assert_refused, cli
+
+from treespec.errors import did_you_mean
+
+ROOT = Path(__file__).resolve().parents[1]
+PLANAR = ROOT / "examples" / "planar_reach.yaml"
+LEARN = ("treespec: 1\nname: h\nrobot: {dof: 2}\nleaves:\n  f: {node: root, type: learned, "
+         "goal: [0.0, 0.0], layers: 2, features: 8, hidden: [8]}\n  limits: {node: root, "
+         "type: posture}\ntrain: {epochs: 1, batch_size: 16}\n")
+
+
+@pytest.fixture
+def planar(tmp_path):
+    shutil.copy(PLANAR, tmp_path / "spec.yaml")
+    shutil.copy(ROOT / "examples" / "planar3.urdf", tmp_path / "planar3.urdf")
+    return tmp_path
+
+
+@pytest.mark.parametrize("text,words", [
+    ("paramters: {}\n", "unknown field 'paramters'; known: treespec, name, robot, parameters"),
+    ("leaves:\n  p: {node: root, type: posture, metrc: 1.0}\n",
+     "leaves.p.metrc: unknown field 'metrc'; known: type, node, rest, gain, metric; did you "
+     "mean 'metric'?"),
+    ("nodes:\n  t: {parent: root, map: {type: joints, joints: [j1], ofset: 1}}\n",
+     "unknown field 'ofset'; known: type, joints"),
+])
+def test_an_unknown_field_lists_the_fields_of_its_place(planar, text, words):
+    base = (planar / "spec.yaml").read_text()
+    section = text.split(":", 1)[0] + ":\n"
+    if section in base:  # into the spec's own section, as a user would type it
+        base = base.replace(section, text, 1)
+    else:
+        base += text
+    (planar / "u.yaml").write_text(base)
+    assert_refused(cli(["validate", "u.yaml"], planar), words)
+
+
+def test_a_long_known_list_starts_with_the_names_like_the_one_given():
+    names = [f"link{i}" for i in range(30)] + ["panda_hand", "panda_hand_tcp"]
+    text = did_you_mean("panda_hnd", names)
+    assert text.startswith("; known: panda_hand, panda_hand_tcp, ")
+    assert "(32 in all)" in text and text.endswith("did you mean 'panda_hand'?")
+
+
+def test_an_unknown_param_name_gets_a_suggestion(planar):
+    proc = cli(["rollout", "spec.yaml", "--q0", "0,0,0", "--param", "gaol=0.1,0.2,0",
+                "-o", "r"], planar)
+    assert_refused(proc, "unknown parameter 'gaol'; known: goal")
+    assert "did you mean 'goal'?" in proc.stderr
+
+
+def test_a_start_outside_the_limits_is_named_with_a_degrees_hint(planar):
+    proc = cli(["rollout", "spec.yaml", "--q0", "0,90,0", "--duration", "0.05", "-o", "r"],
+               planar)
+    assert proc.returncode == 0, proc.stderr
+    assert "1 of 1 starts lie outside the joint limits; start 0: j2 = 90" in proc.stderr
+    assert "(degrees? q is in rad)" in proc.stderr
+
+
+def test_weights_for_a_spec_without_learned_leaves_say_that_first(planar):
+    (planar / "l.yaml").write_text(LEARN)
+    t = np.linspace(0, 2, 40)
+    from treespec.learn.demos import save_demos_npz
+    save_demos_npz(planar / "d.npz", ["q0", "q1"],
+                   [(t, np.stack([np.exp(-t) * 0.5, np.exp(-t) * 0.2], 1))])
+    assert cli(["train", "l.yaml", "--demos", "d.npz", "-o", "w"], planar).returncode == 0
+    proc = cli(["compile", "spec.yaml", "--weights", "w/weights.safetensors", "-o", "c"],
+               planar)
+    assert_refused(proc, "has no learned leaves, so there is nothing to set weights for")
+
+
+def test_an_untrained_policy_is_named_when_compiled(planar):
+    (planar / "l.yaml").write_text(LEARN)
+    proc = cli(["compile", "l.yaml", "-o", "c"], planar)
+    assert proc.returncode == 0, proc.stderr
+    assert "warning: the learned leaves f hold their initial (untrained) weights" in proc.stderr
+    plain = cli(["compile", "spec.yaml", "-o", "p"], planar)
+    assert plain.returncode == 0 and "untrained" not in plain.stderr
+
+
+def test_a_rollout_file_is_accepted_as_demonstrations(planar):
+    """rollout -> train: each start's trajectory is one demonstration."""
+    (planar / "l.yaml").write_text(LEARN)
+    proc = cli(["rollout", "l.yaml", "--q0", "0.3,0.2", "--q0", "-0.2,0.4", "--duration", "1",
+                "-o", "r"], planar)
+    assert proc.returncode == 0, proc.stderr
+    proc = cli(["train", "l.yaml", "--demos", "r/rollout.npz", "-o", "w"], planar)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "on 202 states" in proc.stdout  # 2 rollouts of 101 states
+
+
+@pytest.mark.parametrize("extra,threads", [([], 1), (["--threads", "2"], 2)])
+def test_training_threads_are_chosen_and_recorded(planar, extra, threads):
+    """One torch thread unless asked (train.threads, --threads), and run.json says so."""
+    import json
+
+    (planar / "l.yaml").write_text(LEARN)
+    t = np.linspace(0, 2, 40)
+    from treespec.learn.demos import save_demos_npz
+    save_demos_npz(planar / "d.npz", ["q0", "q1"],
+                   [(t, np.stack([np.exp(-t) * 0.5, np.exp(-t) * 0.2], 1))])
+    env = {"OMP_NUM_THREADS": ""}
+    proc = cli(["train", "l.yaml", "--demos", "d.npz", "-o", "w", *extra], planar, env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads((planar / "w" / "run.json").read_text())["threads"] == threads
+
+
+def test_training_restores_the_callers_thread_count(tmp_path):
+    import torch
+
+    import treespec
+    from treespec.learn.demos import save_demos_npz
+    from treespec.learn.train import TrainConfig, train
+
+    (tmp_path / "l.yaml").write_text(LEARN)
+    t = np.linspace(0, 2, 40)
+    save_demos_npz(tmp_path / "d.npz", ["q0", "q1"],
+                   [(t, np.stack([np.exp(-t) * 0.5, np.exp(-t) * 0.2], 1))])
+    tree = treespec.load(tmp_path / "l.yaml")
+    before = torch.get_num_threads()
+    config = TrainConfig.from_spec(tree.source.spec, threads=2)
+    config.progress = False
+    train(tree, tmp_path / "d.npz", tmp_path / "w", config)
+    assert torch.get_num_threads() == before
+    with pytest.raises(Exception, match="threads"):
+        TrainConfig.from_spec(tree.source.spec, threads=0)
