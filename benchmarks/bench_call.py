@@ -32,7 +32,7 @@ from _report import write_block
 from _timing import alternate, arguments
 
 ROOT = Path(__file__).resolve().parents[1]
-SPEC = ROOT / "examples" / "panda_reach.yaml"
+SPEC = ROOT / "benchmarks" / "panda_reach_points.yaml"
 
 
 def timeit(fn, number: int, repeat: int = 7) -> float:

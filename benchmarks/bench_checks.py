@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SPEC = ROOT / "examples" / "panda_reach.yaml"
+SPEC = ROOT / "benchmarks" / "panda_reach_points.yaml"
 
 WORKER = r"""
 import os, sys, time

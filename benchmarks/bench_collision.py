@@ -137,7 +137,7 @@ def main() -> None:
         timed = alternate_timed({r["label"]: (lambda b=r["binary"]: example_block(b, args.block, Q))
                                  for r in [*rows, full]}, args.rounds)
         policy = full["tree"].compile()
-        example = treespec.load(ROOT / "examples" / "panda_reach.yaml").compile()
+        example = treespec.load(ROOT / "benchmarks" / "panda_reach_points.yaml").compile()
         q = np.array(Q)
         py = alternate({"panda_reach policy(q)": lambda: example(q),
                         "collision policy(q)": lambda: policy(q)}, 40, 50)

@@ -1,8 +1,8 @@
 """Benchmark: from YAML to something that runs, and what each stage costs.
 
 In one run on this machine:
-  * the Panda example (examples/panda_reach.yaml): YAML -> Tree (parse, validate,
-    URDF), Tree -> CasADi Functions (every one of them, looked up from the lazy
+  * the benchmarks' Panda (benchmarks/panda_reach_points.yaml): YAML -> Tree (parse,
+    validate, URDF), Tree -> CasADi Functions (every one of them, looked up from the lazy
     table), YAML -> callable policy with the C fast path built cold (an empty
     cache: gcc included) and from the cache; medians of ``--repeats`` fresh runs,
     each in its own empty cache;
@@ -37,7 +37,7 @@ from _report import write_block
 from _timing import alternate, alternate_timed
 
 ROOT = Path(__file__).resolve().parents[1]
-SPEC = ROOT / "examples" / "panda_reach.yaml"
+SPEC = ROOT / "benchmarks" / "panda_reach_points.yaml"
 POINTS = {"elbow": "panda_link4", "wrist": "panda_link6"}  # beside hand and finger tips
 
 
@@ -72,7 +72,7 @@ def panda_times(repeats: int) -> dict[str, float]:
 
 
 def obstacles_spec(k: int) -> str:
-    """examples/panda_reach.yaml without its obstacle, five control points, k spheres."""
+    """benchmarks/panda_reach_points.yaml without its obstacle, five control points, k spheres."""
     lines = [ln for ln in SPEC.read_text().splitlines()
              if not any(s in ln for s in ("_clear", "avoid_"))]
     text = "\n".join(lines) + "\n"

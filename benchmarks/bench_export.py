@@ -32,7 +32,7 @@ from treespec.backend.codegen import STRICT_FLAGS, _mark_parameters_used
 from treespec.backend.graph import forward, task_jacobians
 
 ROOT = Path(__file__).resolve().parents[1]
-SPEC = ROOT / "examples" / "panda_reach.yaml"
+SPEC = ROOT / "benchmarks" / "panda_reach_points.yaml"
 SITE = Path(ca.__file__).resolve().parents[1]
 FRAMES = (("hand", "panda_hand", 0.1), ("left_tip", "panda_leftfinger", 0.05),
           ("right_tip", "panda_rightfinger", 0.05))

@@ -68,7 +68,7 @@ train: {epochs: 200, lr: 2.0e-3, batch_size: 256, patience: 15}
 def demos(path: Path, n: int = 14) -> Path:
     """n rollouts of the hand-designed Panda example from perturbed rests, 3 s at 33 Hz
     (integrated at 1 kHz), keeping only smooth ones (joint speeds below 2 rad/s)."""
-    teacher = treespec.load(ROOT / "examples" / "panda_reach.yaml").compile()
+    teacher = treespec.load(ROOT / "benchmarks" / "panda_reach_points.yaml").compile()
     rest = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
     Q0 = rest + np.random.default_rng(0).uniform(-0.3, 0.3, size=(3 * n, 7))
     traj = rollout(teacher, Q0, 3.0, 0.001)[::30]

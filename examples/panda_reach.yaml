@@ -1,9 +1,11 @@
 # yaml-language-server: $schema=../schemas/treespec.schema.json
-# A Panda reaches a target with its hand while its three control points (the
-# hand and both finger tips) keep clear of a sphere, inside its joint limits,
-# with a weak posture leaf holding the null space.
+# A Panda reaches a target with its hand while every link keeps clear of a ball
+# (one collision leaf over the spheres fitted to its collision meshes,
+# bodies/panda.yaml), inside its joint limits, with a weak posture leaf holding
+# the null space. The target and the ball's position are runtime parameters.
 treespec: 1
 name: panda_reach
+include: [bodies/panda.yaml]
 robot:
   urdf: panda
   joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4,
@@ -12,19 +14,13 @@ robot:
 parameters:
   target: [0.45, 0.4, 0.3]
   obstacle: [0.5, 0.2, 0.36]
-  obstacle_radius: 0.06
+scene:
+  ball: {type: sphere, radius: 0.06, position: $obstacle}
 root: {regularization: 0.02}
 nodes:
-  hand:       {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
-  left_tip:   {parent: root, map: {type: frame_point, frame: panda_leftfinger, offset: [0, 0, 0.05]}}
-  right_tip:  {parent: root, map: {type: frame_point, frame: panda_rightfinger, offset: [0, 0, 0.05]}}
-  hand_clear:  {parent: hand, map: {type: sphere_distance, center: $obstacle, radius: $obstacle_radius}}
-  left_clear:  {parent: left_tip, map: {type: sphere_distance, center: $obstacle, radius: $obstacle_radius}}
-  right_clear: {parent: right_tip, map: {type: sphere_distance, center: $obstacle, radius: $obstacle_radius}}
+  hand: {parent: root, map: {type: frame_point, frame: panda_hand, offset: [0, 0, 0.1]}}
 leaves:
-  reach:       {node: hand, type: attractor, goal: $target, gain: 2.0, max_speed: 0.4, metric: 10.0}
-  avoid_hand:  {node: hand_clear, type: obstacle, gain: 1.0e-3, cutoff: 0.12}
-  avoid_left:  {node: left_clear, type: obstacle, gain: 1.0e-3, cutoff: 0.12}
-  avoid_right: {node: right_clear, type: obstacle, gain: 1.0e-3, cutoff: 0.12}
-  limits:      {node: root, type: joint_limits, margin: 0.05, cutoff: 0.3}
-  posture:     {node: root, type: posture, rest: [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785], metric: 0.02}
+  reach:   {node: hand, type: attractor, goal: $target, gain: 2.0, max_speed: 0.4, metric: 10.0}
+  avoid:   {type: collision, bodies: all, obstacles: [ball], cutoff: 0.04, gain: 1.0e-3}
+  limits:  {node: root, type: joint_limits, margin: 0.05, cutoff: 0.3}
+  posture: {node: root, type: posture, rest: [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785], metric: 0.02}

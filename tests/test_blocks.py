@@ -29,7 +29,7 @@ def test_blocks_match_single_graph(case, size):
 
 
 def test_partition_groups_leaves_by_anchor():
-    tree = load(ROOT / "examples" / "panda_reach.yaml")
+    tree = load(ROOT / "benchmarks" / "panda_reach_points.yaml")
     groups = partition(tree, 2)
     assert sorted(k for g in groups for k in g) == sorted(tree.leaves)
     assert all(len(g) <= 2 for g in groups)
@@ -44,10 +44,10 @@ def test_partition_groups_leaves_by_anchor():
 
 
 def test_multi_block_deployment_with_frame_anchors_matches_the_single_graph(rng):
-    """The Panda example (frame nodes as anchors, leaves below them and on the root) cut
+    """The point-barrier Panda (frame nodes as anchors, leaves below them and on the root) cut
     into blocks of 1, 2 and 5 leaves: the blocks' pullback from the anchors equals the
     single graph's to 1e-12, at random configurations and parameters."""
-    tree = load(ROOT / "examples" / "panda_reach.yaml")
+    tree = load(ROOT / "benchmarks" / "panda_reach_points.yaml")
     assert {anchor(tree, tree.leaves[k].node) for k in tree.leaves} - {"root"}  # frames
     policy = tree.compile(native=False)
     for size in (1, 2, 5):

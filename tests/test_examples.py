@@ -69,16 +69,44 @@ def test_make_demo_command(tmp_path):
     before, after = map(float, re.search(r"reach: distance to goal ([\d.]+) -> ([\d.]+)",
                                          out).groups())
     assert before > 0.2 and after < 0.01
-    for m in re.finditer(r"avoid_\w+: smallest distance ([-\d.]+)", out):
-        assert float(m.group(1)) > 0.0
+    # the verdict from the URDF's meshes of every link, not from the policy's spheres
+    clear = re.search(r"ball: clear; smallest clearance ([-\d.]+) m \((\w+)\), on the URDF's "
+                      r"collision meshes of every link", out)
+    assert clear and float(clear.group(1)) > 0.0, out
+    assert float(re.search(r"avoid: smallest sphere clearance ([-\d.]+)", out).group(1)) > 0
     assert float(re.search(r"largest step increase (\S+)", out).group(1)) <= 0.0
+    assert "next: treespec rollout" in out
+
+
+def test_the_mesh_check_finds_what_point_barriers_miss(tmp_path):
+    """The earlier example guarded only the hand and the finger tips: its rollout drives
+    panda_link7's mesh into the ball, and the summary says so."""
+    from treespec.apps.demo import start_configuration
+    from treespec.apps.rollout import rollout
+    from treespec.apps.summary import rollout_summary
+
+    text = (ROOT / "benchmarks" / "panda_reach_points.yaml").read_text().replace(
+        "root: {", "scene:\n  ball: {type: sphere, radius: 0.06, position: $obstacle}\nroot: {")
+    (tmp_path / "points.yaml").write_text(text)
+    tree = load(tmp_path / "points.yaml")
+    policy = tree.compile()
+    traj = rollout(policy, start_configuration(tree), 6.0, 0.01)
+    lines = rollout_summary(tree, policy, traj)
+    ball = next(x for x in lines if x.startswith("  ball:"))
+    assert ball.startswith("  ball: COLLIDES; smallest clearance -0.01") and "panda_link7" in ball
+
+
+def test_the_readme_shows_the_first_example_as_it_is():
+    readme = (ROOT / "README.md").read_text()
+    block = readme.split("```yaml\n", 1)[1].split("```\n", 1)[0]
+    assert block == (ROOT / "examples" / "panda_reach.yaml").read_text()
 
 
 def test_info_and_graph(runner, tmp_path):
     path = ROOT / "examples" / "panda_reach.yaml"
     result = runner.invoke(cli, ["info", str(path)])
     assert result.exit_code == 0
-    assert re.search(r"panda_reach_policy\s+│\s+\d+\s+│ q\[7\], params\[7\]\s+│ 7x1",
+    assert re.search(r"panda_reach_policy\s+│\s+\d+\s+│ q\[7\], params\[6\]\s+│ 7x1",
                      result.output), result.output
     png = tmp_path / "tree.png"
     result = runner.invoke(cli, ["graph", str(path), "-o", str(png)])

@@ -209,8 +209,9 @@ def test_trained_potential_never_increases(spiral):
 
 
 def panda_demos(path):
-    """(the file, the starts) of five rollouts of the hand-designed Panda example."""
-    teacher = load(ROOT / "examples" / "panda_reach.yaml").compile()
+    """(the file, the starts) of five rollouts of the hand-designed point-barrier Panda
+    (benchmarks/panda_reach_points.yaml, as benchmarks/bench_train.py uses)."""
+    teacher = load(ROOT / "benchmarks" / "panda_reach_points.yaml").compile()
     rest = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
     rng = np.random.default_rng(0)
     Q0 = rest + rng.uniform(-0.3, 0.3, size=(5, 7))

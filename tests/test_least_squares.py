@@ -130,9 +130,10 @@ def test_random_trees_match_brute_force(case):
 
 
 def test_panda_example_matches_pinocchio_least_squares(rng):
+    """The point-barrier Panda (the example before issue 31, kept by the benchmarks)."""
     from treespec import load
 
-    tree = load(ROOT / "examples" / "panda_reach.yaml")
+    tree = load(ROOT / "benchmarks" / "panda_reach_points.yaml")
     policy = tree.compile()
     robot, model = tree.robot, tree.robot.model
     data = model.createData()

@@ -413,11 +413,15 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
     from .apps.evaluate import warn_outside_limits
 
     warn_outside_limits(tree, starts)
-    summary = run_rollout(tree, policy, starts, duration, dt, method,
-                          parse_params(list(params), tree.params), out, _load_demos(tree, demos),
-                          frame, explain, force, inputs)
+    values = parse_params(list(params), tree.params)
+    summary = run_rollout(tree, policy, starts, duration, dt, method, values, out,
+                          _load_demos(tree, demos), frame, explain, force, inputs)
     click.echo(f"{summary['starts']} rollouts x {summary['steps']} {method} steps of {dt} s; "
                f"wrote " + ", ".join(summary["files"]))
+    from .apps.summary import rollout_summary
+
+    for line in rollout_summary(tree, policy, summary["traj"], values):
+        click.echo(line)
 
 
 @cli.command("evaluate")

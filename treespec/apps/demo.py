@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from ..policy.compiled import load
-from ..tree.leaves.attractor import Attractor
 from ..tree.leaves.posture import Posture
 from .rollout import rollout
+from .summary import rollout_summary
 
 
 def start_configuration(tree) -> np.ndarray:
@@ -23,7 +23,9 @@ def start_configuration(tree) -> np.ndarray:
 
 
 def run_demo(spec: Path, out: Path, duration: float, dt: float, force: bool = False):
-    """Yield the demo's report lines."""
+    """Yield the demo's report lines: the tree, the compile, what was written, the
+    rollout's summary (:mod:`treespec.apps.summary`, a mesh check of every link
+    included) and what to do next."""
     t0 = time.perf_counter()
     tree = load(spec)
     policy = tree.compile()
@@ -31,21 +33,12 @@ def run_demo(spec: Path, out: Path, duration: float, dt: float, force: bool = Fa
     yield tree.summary()
     yield f"compiled in {elapsed:.2f} s (backend: {policy.backend})"
     policy.save(out, force=force)
-    yield f"wrote {out}/: " + ", ".join(sorted(p.name for p in out.iterdir()))
+    yield f"wrote {out}/: " + ", ".join(sorted(p.name for p in out.iterdir()
+                                               if not p.name.startswith(".")))
     q0 = start_configuration(tree)
     traj = rollout(policy, q0, duration, dt, method="rk4")
-    phi = np.array([policy.potential(q) for q in traj])
     yield f"rollout: {len(traj) - 1} RK4 steps of {dt} s from q0 = {np.round(q0, 3).tolist()}"
-    for name, leaf in tree.leaves.items():
-        if not isinstance(leaf, Attractor):
-            continue
-        goal = leaf.goal.numeric(tree.params.defaults)
-        before = np.linalg.norm(policy.task(leaf.node, traj[0])[0] - goal)
-        after = np.linalg.norm(policy.task(leaf.node, traj[-1])[0] - goal)
-        yield f"  {name}: distance to goal {before:.4f} -> {after:.4f}"
-    for name, leaf in tree.leaves.items():
-        if leaf.type == "obstacle":
-            d = min(policy.task(leaf.node, q)[0][0] for q in traj)
-            yield f"  {name}: smallest distance {d:.4f} (cutoff {leaf.spec.cutoff})"
-    yield (f"  potential {phi[0]:.4f} -> {phi[-1]:.4f}, "
-           f"largest step increase {np.diff(phi).max():.2e}")
+    yield from rollout_summary(tree, policy, traj)
+    yield (f"next: treespec rollout {spec} --q0 <q1,...> -o <folder> (your own starts and "
+           f"plots); treespec compile {spec} --target c -o <folder> (the C to deploy); "
+           f"treespec.load_policy('{out}') loads what was saved")

@@ -45,7 +45,9 @@ class CollisionChecker:
     scene_names: list[str]
 
     @classmethod
-    def from_tree(cls, tree) -> CollisionChecker:
+    def from_tree(cls, tree, pvec: np.ndarray | None = None) -> CollisionChecker:
+        """The robot's collision geometry against the scene's objects, placed at the
+        parameters ``pvec`` (the defaults when None)."""
         import pinocchio as pin
 
         robot = tree.robot
@@ -53,8 +55,8 @@ class CollisionChecker:
         n_robot = geom.ngeoms
         fixed = {i for i in range(n_robot) if geom.geometryObjects[i].parentJoint == 0}
         names = []
-        for name, obj in tree.scene.items():  # at the parameters' defaults
-            position, rpy = obj.pose(tree.params.defaults)
+        for name, obj in tree.scene.items():
+            position, rpy = obj.pose(tree.params.defaults if pvec is None else pvec)
             gid = geom.addGeometryObject(pin.GeometryObject(
                 name, 0, 0, _placement(position, rpy), _shape(obj.spec)))
             names.append(name)
@@ -81,6 +83,29 @@ class CollisionChecker:
             if self.collides(q):
                 return k
         return None
+
+    def clearances(self, q) -> dict[str, tuple[float, str]]:
+        """Per scene object: the smallest distance to any robot geometry (m; negative
+        inside) and the link that geometry belongs to."""
+        import pinocchio as pin
+
+        out: dict[str, tuple[float, str]] = {}
+        if not self.geometry.collisionPairs:
+            return out
+        data, gdata = self._data()
+        pin.computeDistances(self.robot.model, data, self.geometry, gdata,
+                             self.robot.pinocchio_q(np.asarray(q)))
+        objects = self.geometry.geometryObjects
+        frames = self.robot.model.frames
+        for pair, result in zip(self.geometry.collisionPairs, gdata.distanceResults,
+                                strict=True):
+            name, d = objects[pair.second].name, float(result.min_distance)
+            if name not in out or d < out[name][0]:
+                geom = objects[pair.first]
+                link = frames[geom.parentFrame].name if geom.parentFrame < len(frames) \
+                    else geom.name
+                out[name] = (d, link)
+        return out
 
     def distance(self, q) -> float:
         """Smallest distance between the robot and the scene (m; negative inside)."""
