@@ -134,3 +134,65 @@ def test_training_restores_the_callers_thread_count(tmp_path):
     assert torch.get_num_threads() == before
     with pytest.raises(Exception, match="threads"):
         TrainConfig.from_spec(tree.source.spec, threads=0)
+
+
+def _learn_with_demos(folder: Path) -> None:
+    (folder / "l.yaml").write_text(LEARN)
+    t = np.linspace(0, 2, 40)
+    from treespec.learn.demos import save_demos_npz
+    save_demos_npz(folder / "d.npz", ["q0", "q1"],
+                   [(t, np.stack([np.exp(-t) * 0.5, np.exp(-t) * 0.2], 1)),
+                    (t, np.stack([np.exp(-t) * -0.4, np.exp(-t) * 0.3], 1))])
+
+
+def test_no_learned_leaves_the_learned_leaves_out(planar):
+    import json
+
+    _learn_with_demos(planar)
+    proc = cli(["compile", "l.yaml", "--no-learned", "-o", "c"], planar)
+    assert proc.returncode == 0 and "untrained" not in proc.stderr, proc.stderr
+    leaves = json.loads((planar / "c" / "manifest.json").read_text())["leaves"]
+    assert set(leaves) == {"limits"}
+    proc = cli(["rollout", "l.yaml", "--no-learned", "--q0", "0.3,0.2", "--duration", "0.5",
+                "-o", "r"], planar)
+    assert proc.returncode == 0 and "untrained" not in proc.stderr, proc.stderr
+    proc = cli(["demo", "l.yaml", "--no-learned", "-o", "dm", "--duration", "0.5"], planar)
+    assert proc.returncode == 0 and "leaves (1)" in proc.stdout, proc.stderr
+    proc = cli(["compile", "l.yaml", "--no-learned", "--weights", "x.safetensors", "-o", "c2"],
+               planar)
+    assert_refused(proc, "give one of the two")
+    (planar / "all.yaml").write_text(LEARN.replace("  limits: {node: root, type: posture}\n",
+                                                   ""))
+    assert_refused(cli(["compile", "all.yaml", "--no-learned", "-o", "c3"], planar),
+                   "every leaf is learned")
+
+
+def test_evaluate_puts_the_hand_designed_default_beside(planar):
+    """The planar arm with a learned leaf on its tip, trained on rollouts of the
+    hand-designed example (rollout.npz read as demonstrations)."""
+    import json
+
+    spec = (planar / "spec.yaml").read_text()
+    (planar / "l.yaml").write_text(spec.replace(
+        "  limits:", "  flow: {node: tip, type: learned, goal: $goal, layers: 2, features: 8, "
+        "hidden: [8]}\n  limits:", 1))
+    assert cli(["rollout", "spec.yaml", "--q0", "0.1,0.2,0.1", "--q0", "0.3,0.1,0", "--duration",
+                "1", "-o", "demos"], planar).returncode == 0
+    proc = cli(["train", "l.yaml", "--demos", "demos/rollout.npz", "-o", "w"], planar)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = cli(["evaluate", "l.yaml", "--weights", "w/weights.safetensors", "--demos",
+                "demos/rollout.npz", "--starts", "0.2,0.2,0.1", "--duration", "1", "-o", "e"],
+               planar)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "hand-designed default: position error" in proc.stdout
+    report = json.loads((planar / "e" / "metrics.json").read_text())
+    assert report["hand_designed"]["position_error"] != report["position_error"]
+    assert len(report["hand_designed"]["outcomes"]) == 1
+
+
+def test_rollout_prints_a_summary(planar):
+    proc = cli(["rollout", "spec.yaml", "--q0", "0.1,0.2,0.1", "--q0", "0,0,0", "--duration",
+                "2", "-o", "r"], planar)
+    assert proc.returncode == 0, proc.stderr
+    assert "distance to goal median" in proc.stdout and "joint limits:" in proc.stdout
+    assert "potential median" in proc.stdout

@@ -97,6 +97,9 @@ def _steps(duration: float, dt: float) -> None:
 spec_arg = click.argument("spec", type=click.Path(dir_okay=False, path_type=Path))
 force_opt = click.option("--force", is_flag=True,
                          help="replace what an earlier treespec command wrote into OUT")
+no_learned_opt = click.option("--no-learned", is_flag=True,
+                              help="the spec's hand-designed part only (its learned leaves "
+                              "left out)")
 
 
 def _files(values) -> list[Path]:
@@ -158,14 +161,14 @@ def info(spec: Path) -> None:
 @click.option("--no-check-spec", "no_check", is_flag=True,
               help="use weights trained for other learned leaves or another tree above them")
 @force_opt
+@no_learned_opt
 @reports_errors
 def compile_cmd(spec: Path, out: Path, target: str, weights: Path | None, no_check: bool,
-                force: bool) -> None:
+                force: bool, no_learned: bool) -> None:
     """Compile SPEC and write the policy to OUT (with manifest.json)."""
     from .files import check_output_folder
-    from .policy.compiled import load
 
-    tree = load(spec)
+    tree = _tree(spec, no_learned, weights)
     check_output_folder(out, "treespec compile", [*tree.input_files(), weights], force)
     policy = tree.compile(weights=weights, native=False, check_spec=not no_check)
     if target == "casadi":
@@ -358,6 +361,21 @@ def clearance(spec: Path, demos: Path | None, margin: float) -> None:
             click.echo(f"{leaf}: cutoffs: {{{text}}}")
 
 
+def _tree(spec: Path, no_learned: bool = False, weights: Path | None = None):
+    """SPEC's tree, or with ``no_learned`` its hand-designed part (tree.build.hand_designed)."""
+    from .policy.compiled import load
+
+    tree = load(spec)
+    if no_learned:
+        if weights is not None:
+            raise TreespecError("--weights sets learned leaves' weights; --no-learned leaves "
+                                "them out: give one of the two")
+        from .tree.build import hand_designed
+
+        tree = hand_designed(tree)
+    return tree
+
+
 def _demos_path(tree, demos: Path | None) -> Path:
     """``--demos``, else the spec's ``train.demos`` (relative to the spec)."""
     if demos is not None:
@@ -395,17 +413,17 @@ def _load_demos(tree, path: Path | None):
 @click.option("--explain", is_flag=True, help="also write explain.csv and explain.png: along "
               "the first rollout, each leaf's share of the root metric and each goal's distance")
 @force_opt
+@no_learned_opt
 @reports_errors
 def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, out,
-                no_check, explain, force) -> None:
+                no_check, explain, force, no_learned) -> None:
     """Integrate qd = pi(q) from one or many starts; write trajectories and plots."""
     from .apps.evaluate import parse_params, parse_starts, run_rollout
-    from .policy.compiled import load
 
     _steps(duration, dt)
     from .files import check_output_folder
 
-    tree = load(spec)
+    tree = _tree(spec, no_learned, weights)
     inputs = [weights, demos, *_files(q0)]
     check_output_folder(out, "treespec rollout", [*tree.input_files(), *inputs], force)
     policy = tree.compile(weights=weights, check_spec=not no_check)
@@ -439,31 +457,42 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
 @click.option("--no-check-spec", "no_check", is_flag=True,
               help="use weights trained for other learned leaves or another tree above them")
 @force_opt
+@no_learned_opt
 @reports_errors
 def evaluate_cmd(spec, weights, demos, starts, duration, dt, tolerance, out, no_check,
-                 force) -> None:
+                 force, no_learned) -> None:
     """Position and orientation error against DEMOS; success rate from novel starts."""
     from .apps.evaluate import parse_starts, run_evaluate
-    from .policy.compiled import load
 
     _steps(duration, dt)
     from .files import check_output_folder
 
-    tree = load(spec)
+    tree = _tree(spec, no_learned, weights)
     inputs = [weights, demos, *_files(starts)]
     check_output_folder(out, "treespec evaluate", [*tree.input_files(), *inputs], force)
     policy = tree.compile(weights=weights, check_spec=not no_check)
+    default = None
+    if any(leaf.learnable for leaf in tree.leaves.values()) and any(
+            not leaf.learnable for leaf in tree.leaves.values()):
+        from .tree.build import hand_designed
+
+        bare = hand_designed(tree)
+        default = (bare, bare.compile())
     Q0 = parse_starts(list(starts), tree.robot.dof) if starts else None
     if Q0 is not None:
         from .apps.evaluate import warn_outside_limits
 
         warn_outside_limits(tree, Q0, "--starts")
     report = run_evaluate(tree, policy, _load_demos(tree, demos), Q0, duration, dt, tolerance,
-                          out, force, inputs)
-    click.echo(f"position error {report['position_error']:.4f} m, orientation error "
-               f"{report['orientation_error']:.4f} rad over {len(report['demos'])} demos")
-    if report["success_rate"] is not None:
-        click.echo(f"success {report['success_rate']:.0%} of {len(report['outcomes'])} starts")
+                          out, force, inputs, default)
+    for label, r in (("", report), ("hand-designed default: ", report.get("hand_designed"))):
+        if r is None:
+            continue
+        click.echo(f"{label}position error {r['position_error']:.4f} m, orientation error "
+                   f"{r['orientation_error']:.4f} rad over {len(r['demos'])} demos")
+        if r["success_rate"] is not None:
+            click.echo(f"{label}success {r['success_rate']:.0%} of {len(r['outcomes'])} "
+                       "starts")
     click.echo(f"wrote {out / 'metrics.json'}")
 
 
@@ -598,13 +627,15 @@ def graph(spec: Path, out: Path) -> None:
               help="rollout length (s)")
 @click.option("--dt", type=POSITIVE, default=0.01, show_default=True, help="RK4 step (s)")
 @force_opt
+@no_learned_opt
 @reports_errors
-def demo(spec: Path, out: Path, duration: float, dt: float, force: bool) -> None:
+def demo(spec: Path, out: Path, duration: float, dt: float, force: bool,
+         no_learned: bool) -> None:
     """Compile SPEC, save it, and roll it out from the posture's rest (or q = 0)."""
     from .apps.demo import run_demo
 
     _steps(duration, dt)
-    for line in run_demo(spec, out, duration, dt, force):
+    for line in run_demo(spec, out, duration, dt, force, no_learned):
         click.echo(line)
 
 

@@ -22,12 +22,17 @@ def start_configuration(tree) -> np.ndarray:
     return np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
 
 
-def run_demo(spec: Path, out: Path, duration: float, dt: float, force: bool = False):
+def run_demo(spec: Path, out: Path, duration: float, dt: float, force: bool = False,
+             no_learned: bool = False):
     """Yield the demo's report lines: the tree, the compile, what was written, the
     rollout's summary (:mod:`treespec.apps.summary`, a mesh check of every link
     included) and what to do next."""
     t0 = time.perf_counter()
     tree = load(spec)
+    if no_learned:  # the hand-designed part only
+        from ..tree.build import hand_designed
+
+        tree = hand_designed(tree)
     policy = tree.compile()
     elapsed = time.perf_counter() - t0
     yield tree.summary()

@@ -177,24 +177,34 @@ def explain_rollout(tree, policy, traj: np.ndarray, dt: float, params: dict, out
     return [csv, png]
 
 
-def run_evaluate(tree, policy, demos, starts, duration, dt, tolerance, out: Path,
-                 force: bool = False, inputs=()) -> dict:
+def _scores(tree, policy, demos, starts, duration, dt, tolerance, frame) -> dict:
     from .metrics import score_demonstrations, success_from
     from .scene import CollisionChecker
 
-    frame = default_frame(tree)
     scores = score_demonstrations(policy, tree, demos, frame)
     checker = CollisionChecker.from_tree(tree) if tree.source.spec.scene else None
     outcomes = success_from(policy, tree, starts, duration, dt, tolerance, checker) \
         if starts is not None and len(starts) else []
-    report = {
-        "frame": frame,
+    return {
         "position_error": float(np.mean([s.position_error for s in scores])),
         "orientation_error": float(np.mean([s.orientation_error for s in scores])),
         "demos": [vars(s) for s in scores],
         "success_rate": float(np.mean([o.success for o in outcomes])) if outcomes else None,
         "outcomes": [o.as_dict() for o in outcomes],
     }
+
+
+def run_evaluate(tree, policy, demos, starts, duration, dt, tolerance, out: Path,
+                 force: bool = False, inputs=(), default=None) -> dict:
+    """Score ``policy`` against ``demos`` (and from ``starts``); with ``default`` (the
+    hand-designed part of the tree, compiled: ``(tree, policy)``), score it the same way
+    beside it, under ``"hand_designed"``."""
+    frame = default_frame(tree)
+    report = {"frame": frame, **_scores(tree, policy, demos, starts, duration, dt, tolerance,
+                                        frame)}
+    if default is not None:
+        report["hand_designed"] = _scores(default[0], default[1], demos, starts, duration,
+                                          dt, tolerance, frame)
     with OutputFolder(out, "treespec evaluate", [*tree.input_files(), *inputs],
                       force) as staged:
         (staged / "metrics.json").write_text(json.dumps(report, indent=2) + "\n")

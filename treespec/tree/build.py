@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
+from typing import TypeVar
 
 from ..errors import SpecError, TreespecError, did_you_mean
 from ..spec import LoadedSpec, load_spec, without_learned
@@ -157,7 +158,10 @@ def _order(spec_nodes: dict, smap) -> list[str]:
     return sorted(spec_nodes, key=lambda n: depth[n])
 
 
-def hand_designed(tree: Tree) -> Tree:
+AnyTree = TypeVar("AnyTree", bound=Tree)
+
+
+def hand_designed(tree: AnyTree) -> AnyTree:
     """The same tree without its learned leaves (and their training settings): the
     untrained, hand-designed default that learning is compared with."""
     bare = build_tree(without_learned(tree.source))
