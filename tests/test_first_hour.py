@@ -196,3 +196,14 @@ def test_rollout_prints_a_summary(planar):
     assert proc.returncode == 0, proc.stderr
     assert "distance to goal median" in proc.stdout and "joint limits:" in proc.stdout
     assert "potential median" in proc.stdout
+
+
+def test_robot_lists_joints_links_and_frames(tmp_path):
+    proc = cli(["robot", "panda"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert "q[3] panda_joint4: revolute, limits [-3.0718, -0.0698]" in out
+    assert "panda_finger_joint2: prismatic, mimics panda_finger_joint1" in out
+    assert "  panda_link7: mesh link7.stl (" in out and "panda_link8: no collision" in out
+    assert "the joints: panda_joint1," in out
+    assert_refused(cli(["robot", "pnda"], tmp_path), "did you mean 'panda'?")

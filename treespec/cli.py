@@ -548,6 +548,18 @@ def _robot_files(value: str, robot) -> list[Path]:
     return files
 
 
+@cli.command()
+@click.argument("robot")
+@reports_errors
+def robot(robot: str) -> None:
+    """What ROBOT (a spec, a URDF or an example-robot-data name) offers a spec: joints in
+    q order with limits, links with their collision geometry, and frames."""
+    from .apps.robot_info import describe_robot
+
+    for line in describe_robot(_robot_of(robot)):
+        click.echo(line)
+
+
 def _robot_of(value: str):
     """The robot of a spec file, or of a URDF path or example-robot-data name."""
     from .spec.models import UrdfRobotSpec
