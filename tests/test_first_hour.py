@@ -207,3 +207,10 @@ def test_robot_lists_joints_links_and_frames(tmp_path):
     assert "  panda_link7: mesh link7.stl (" in out and "panda_link8: no collision" in out
     assert "the joints: panda_joint1," in out
     assert_refused(cli(["robot", "pnda"], tmp_path), "did you mean 'panda'?")
+
+
+def test_every_named_robot_is_a_file_of_example_robot_data():
+    from treespec.tree.robot import ROBOTS, robots_dir
+
+    missing = [name for name, path in ROBOTS.items() if not (robots_dir() / path).is_file()]
+    assert missing == []

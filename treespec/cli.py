@@ -523,7 +523,14 @@ def spheres(robot: str, out: Path | None, overshoot: float, coverage: float, lin
     seconds = time.perf_counter() - t0
     for f in fits:
         click.echo(f"{f.link:24s} {len(f.spheres):3d} spheres  coverage {f.coverage:.4f}  "
-                   f"overshoot {f.overshoot * 100:.2f} cm", err=out is None)
+                   f"overshoot {f.overshoot * 100:.2f} cm  ({f.triangles} triangles)",
+                   err=out is None)
+    for f in fits:
+        if f.overshoot > overshoot or f.coverage < coverage:
+            click.echo(f"treespec: warning: {f.link}: coverage {f.coverage:.4f}, overshoot "
+                       f"{f.overshoot * 100:.2f} cm, outside the requested {coverage} and "
+                       f"{overshoot * 100:g} cm (a mesh that is not closed, or thin parts); "
+                       "check its spheres with treespec view", err=True)
     click.echo(f"{sum(len(f.spheres) for f in fits)} spheres on {len(fits)} links in "
                f"{seconds:.1f} s", err=out is None)
     header = (f"treespec spheres {robot}: overshoot <= {overshoot} m, coverage >= {coverage} "

@@ -45,7 +45,7 @@ ROBOTS: dict[str, str] = {
     "double_pendulum": "double_pendulum_description/urdf/double_pendulum.urdf",
     "double_pendulum_continuous":
         "double_pendulum_description/urdf/double_pendulum_continuous.urdf",
-    "talos_left_arm": "talos_left_arm.urdf",
+    "talos_left_arm": "talos_data/robots/talos_left_arm.urdf",
 }
 
 _REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}

@@ -13,6 +13,13 @@ requested fraction is covered.
 samples inside the spheres and the largest overshoot, measured: points on
 each sphere's surface that lie outside the link's geometry, and their
 distance to it.
+
+Time and memory grow with the triangles and the points, never with their product. The
+inside test (ray parity) indexes each mesh once per ray direction: in the plane across
+the ray, the triangles are binned into a grid, and a point meets only the triangles of
+its cell. Depths and distances are coal's BVH queries. Every figure is measured on the
+geometry the URDF gives, nothing is simplified (benchmarks/bench_spheres.py: every arm
+of example-robot-data, up to the SO-101's 399,000 triangles).
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ class Piece:
     F: np.ndarray  # (m, 3) vertex indices
     shape: object  # coal geometry, in the link frame through ``transform``
     transform: object  # coal.Transform3s: piece frame -> link frame
+    rays: list | None = None  # the inside test's index, one per ray (built when first used)
 
     def area(self) -> np.ndarray:
         a, b, c = (self.V[self.F[:, k]] for k in range(3))
@@ -48,6 +56,7 @@ class LinkFit:
     spheres: list[tuple[np.ndarray, float]] = field(default_factory=list)  # (centre, radius)
     coverage: float = 0.0  # fraction of fresh surface samples inside a sphere
     overshoot: float = 0.0  # m, the farthest a sphere reaches outside the geometry
+    triangles: int = 0  # of the link's collision geometry
 
 
 def _box_mesh(half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -142,25 +151,102 @@ def sample_surface(pieces: list[Piece], n: int, rng) -> np.ndarray:
     return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
 
 
+RAYS = (np.array([0.5773, 0.5774, 0.5775]), np.array([-0.6, 0.7, -0.3873]),
+        np.array([0.1, -0.2, 0.9747]))  # off every axis and diagonal: no edge hit exactly
+
+
 def _inside(piece: Piece, P: np.ndarray) -> np.ndarray:
     """Points inside the piece's closed surface: odd crossings of a ray, 3 rays voting."""
-    a, b, c = (piece.V[piece.F[:, k]] for k in range(3))
-    e1, e2 = b - a, c - a
-    votes = np.zeros(len(P), int)
-    for d in (np.array([0.5773, 0.5774, 0.5775]), np.array([-0.6, 0.7, -0.3873]),
-              np.array([0.1, -0.2, 0.9747])):
-        h = np.cross(d, e2)
-        det = np.einsum("ij,ij->i", e1, h)
-        ok = np.abs(det) > 1e-12
-        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        s = P[:, None, :] - a[None]
-        u = np.einsum("pij,ij->pi", s, h) * inv
-        q = np.cross(s, e1[None])
-        v = np.einsum("ij,pij->pi", np.broadcast_to(d, e1.shape), q) * inv
-        t = np.einsum("ij,pij->pi", e2, q) * inv
-        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
-        votes += hit.sum(1) % 2
-    return votes >= 2
+    if piece.rays is None:
+        piece.rays = [_RayIndex(piece.V, piece.F, d) for d in RAYS]
+    votes = sum(index.crossings(P) % 2 for index in piece.rays)
+    return np.asarray(votes) >= 2
+
+
+CELL_TRIANGLES = 8  # triangles per cell of the inside test's grid, about
+MAX_CELLS = 64  # a triangle whose box covers more cells is tested against every point
+
+
+class _RayIndex:
+    """The triangles of a mesh as a ray along ``d`` meets them, indexed once: in the
+    plane across the ray, the triangles are binned by their bounding boxes into a grid of
+    about CELL_TRIANGLES triangles a cell (CSR: cell -> triangles); a point is tested
+    (barycentric coordinates, and the crossing beyond the point) only against the
+    triangles of its cell, so a query costs what its points and their cells hold, not
+    the points times the triangles. Triangles whose box covers more than MAX_CELLS cells
+    are kept apart and compared with every point."""
+
+    def __init__(self, V: np.ndarray, F: np.ndarray, d: np.ndarray):
+        d = d / np.linalg.norm(d)
+        u = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        self.u, self.w = u, np.cross(d, u)
+        a, b, c = (V[F[:, k]] for k in range(3))
+        normal = np.cross(b - a, c - a)
+        along = normal @ d
+        keep = np.abs(along) > 1e-15  # a triangle edge-on to the ray is never crossed
+        self.a, self.normal, self.along = a[keep], normal[keep], along[keep]
+        self.plane = np.stack([np.stack([x[keep] @ u, x[keep] @ self.w], 1)
+                               for x in (a, b, c)], 1)  # (F, 3, 2)
+        self.lo, self.hi = self.plane.min(1), self.plane.max(1)
+        n = len(self.a)
+        self.g = g = int(np.clip(np.sqrt(n / CELL_TRIANGLES), 1, 1024))
+        if not n:
+            return
+        self.origin = self.lo.min(0)
+        self.size = np.maximum(self.hi.max(0) - self.origin, 1e-12) / g
+        c0, c1 = self._cell(self.lo), self._cell(self.hi)
+        span = c1 - c0 + 1
+        per = span[:, 0] * span[:, 1]
+        self.big = np.flatnonzero(per > MAX_CELLS)
+        per[self.big] = 0
+        tri = np.repeat(np.arange(n), per)
+        k = np.arange(len(tri)) - np.repeat(np.cumsum(per) - per, per)
+        cell = (c0[tri, 0] + k % span[tri, 0]) * g + c0[tri, 1] + k // span[tri, 0]
+        order = np.argsort(cell, kind="stable")
+        self.tri = tri[order]
+        self.start = np.searchsorted(cell[order], np.arange(g * g + 1))
+
+    def _cell(self, X: np.ndarray) -> np.ndarray:
+        return np.clip(((X - self.origin) / self.size).astype(int), 0, self.g - 1)
+
+    def crossings(self, P: np.ndarray) -> np.ndarray:
+        """How many triangles the ray from each point crosses."""
+        count = np.zeros(len(P), int)
+        if not len(self.a) or not len(P):
+            return count
+        Q = np.stack([P @ self.u, P @ self.w], 1)
+        outside = ((Q < self.origin) | (Q > self.origin + self.g * self.size)).any(1)
+        pc = self._cell(Q)
+        pcell = pc[:, 0] * self.g + pc[:, 1]
+        counts = np.where(outside, 0, self.start[pcell + 1] - self.start[pcell])
+        i = np.repeat(np.arange(len(Q)), counts)
+        offs = np.arange(len(i)) - np.repeat(np.cumsum(counts) - counts, counts)
+        j = self.tri[np.repeat(self.start[pcell], counts) + offs]
+        if len(self.big):
+            block = max(1, (1 << 22) // len(self.big))
+            found_i, found_j = [i], [j]
+            for s in range(0, len(Q), block):
+                m = ((Q[s:s + block, None] >= self.lo[self.big][None]) &
+                     (Q[s:s + block, None] <= self.hi[self.big][None])).all(2)
+                bi, bj = np.nonzero(m)
+                found_i.append(bi + s)
+                found_j.append(self.big[bj])
+            i, j = np.concatenate(found_i), np.concatenate(found_j)
+        box = ((Q[i] >= self.lo[j]) & (Q[i] <= self.hi[j])).all(1)
+        i, j = i[box], j[box]
+        A, B, C = self.plane[j, 0], self.plane[j, 1], self.plane[j, 2]
+        v0, v1, v2 = C - A, B - A, Q[i] - A
+        d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
+        d20, d21 = (v2 * v0).sum(1), (v2 * v1).sum(1)
+        den = d00 * d11 - d01 * d01
+        ok = np.abs(den) > 1e-300
+        den = np.where(ok, den, 1.0)
+        beta = (d11 * d20 - d01 * d21) / den
+        gamma = (d00 * d21 - d01 * d20) / den
+        t = ((self.a[j] - P[i]) * self.normal[j]).sum(1) / self.along[j]
+        hit = ok & (beta >= 0) & (gamma >= 0) & (beta + gamma <= 1) & (t > 0)
+        return np.bincount(i[hit], minlength=len(P))
 
 
 def _depth(piece: Piece, P: np.ndarray) -> np.ndarray:
@@ -244,24 +330,48 @@ def _prune(S: np.ndarray, C: np.ndarray, R: np.ndarray, chosen: list[int],
     return [chosen[k] for k in keep]
 
 
+MAX_ROUNDS = 8  # fits that leave out the spheres reaching too far, then fit again
+
+
 def fit_link(link: str, pieces: list[Piece], rng, overshoot: float = DEFAULT_OVERSHOOT,
              coverage: float = DEFAULT_COVERAGE, per_axis: int = 16) -> LinkFit:
+    """Spheres covering ``coverage`` of the link's surface, none reaching more than
+    ``overshoot`` outside it. Both are measured, not assumed: the coverage on 10,000
+    samples, with a margin of three standard errors of that estimate (so that fresh
+    samples find it too); the overshoot of each chosen sphere on 200 points of its
+    surface. A sphere found to reach too far (its centre outside a mesh that is not
+    closed, where the inside test cannot be trusted) is left out of the candidates and
+    the link is fitted again, up to MAX_ROUNDS times."""
     C, depth = _candidates(pieces, per_axis, rng)
     R = depth + 0.95 * overshoot  # a margin under the limit for the measured overshoot
     S = sample_surface(pieces, 4000, rng)
-    target = min(1.0, coverage + 0.25 * (1 - coverage))  # fresh samples vary by ~0.1 %
-    chosen = _prune(S, C, R, _greedy(S, C, R, target), target)
-    fit = LinkFit(link, [(C[i], float(R[i])) for i in chosen])
     check = sample_surface(pieces, 10_000, rng)
-    fit.coverage = coverage_of(fit, check)
-    if fit.coverage < coverage:  # fill the gaps the subsample missed, on the full set
-        inside = _covers(check, C[chosen], R[chosen]).any(1)
-        gaps = check[~inside]  # the greedy needs only the samples not yet covered
-        need = np.ceil((coverage + 0.5 * (1 - coverage)) * len(check)) - inside.sum()
-        more = _greedy(gaps, C, R, min(1.0, need / len(gaps)))
-        fit.spheres += [(C[i], float(R[i])) for i in more]
-        fit.coverage = coverage_of(fit, sample_surface(pieces, 10_000, rng))
-    fit.overshoot = measured_overshoot(fit, pieces, rng)
+    target = min(1.0, coverage + 0.25 * (1 - coverage))  # fresh samples vary by ~0.1 %
+    margin = 3.0 * np.sqrt(coverage * (1.0 - coverage) / len(check))
+    allowed = np.ones(len(C), bool)
+    chosen = np.zeros(0, int)
+    reach = np.zeros(0)
+    for _ in range(MAX_ROUNDS):
+        idx = np.flatnonzero(allowed)
+        if not len(idx):
+            break
+        chosen = idx[_prune(S, C[idx], R[idx], _greedy(S, C[idx], R[idx], target), target)]
+        inside = _covers(check, C[chosen], R[chosen]).any(1) if len(chosen) else \
+            np.zeros(len(check), bool)
+        if inside.mean() < coverage + margin:  # fill the gaps the subsample missed
+            gaps = check[~inside]  # the greedy needs only the samples not yet covered
+            need = np.ceil((coverage + 2.0 * margin) * len(check)) - inside.sum()
+            more = idx[_greedy(gaps, C[idx], R[idx], min(1.0, need / len(gaps)))]
+            chosen = np.concatenate([chosen, more])
+        reach = sphere_overshoots(C[chosen], R[chosen], pieces, rng)
+        too_far = reach > overshoot
+        if not too_far.any():
+            break
+        allowed[chosen[too_far]] = False
+    fit = LinkFit(link, [(C[i], float(R[i])) for i in chosen])
+    fit.coverage = coverage_of(fit, sample_surface(pieces, 10_000, rng))
+    fit.overshoot = float(reach.max()) if len(reach) else 0.0
+    fit.triangles = sum(len(p.F) for p in pieces)
     return fit
 
 
@@ -273,20 +383,32 @@ def coverage_of(fit: LinkFit, S: np.ndarray) -> float:
     return float(_covers(S, C, R).any(1).mean())
 
 
+def sphere_overshoots(C: np.ndarray, R: np.ndarray, pieces: list[Piece], rng,
+                      per_sphere: int = 200) -> np.ndarray:
+    """For each sphere, the largest distance from a point of its surface (``per_sphere``
+    random points) outside every piece to the link's geometry (m; 0 when none is)."""
+    if not len(C):
+        return np.zeros(0)
+    u = rng.normal(size=(len(C), per_sphere, 3))
+    P = (C[:, None] + R[:, None, None] * u / np.linalg.norm(u, axis=2, keepdims=True))
+    P = P.reshape(-1, 3)
+    outside = np.ones(len(P), bool)
+    for piece in pieces:
+        outside &= ~_inside(piece, P)
+    dist = np.zeros(len(P))
+    if outside.any():
+        dist[outside] = np.min([_depth(piece, P[outside]) for piece in pieces], axis=0)
+    return dist.reshape(len(C), per_sphere).max(1)
+
+
 def measured_overshoot(fit: LinkFit, pieces: list[Piece], rng, per_sphere: int = 200) -> float:
     """The largest distance from a point of a sphere's surface, outside every piece, to the
     link's geometry (m)."""
-    worst = 0.0
-    for c, r in fit.spheres:
-        u = rng.normal(size=(per_sphere, 3))
-        P = c + r * u / np.linalg.norm(u, axis=1, keepdims=True)
-        outside = np.ones(len(P), bool)
-        for piece in pieces:
-            outside &= ~_inside(piece, P)
-        if outside.any():
-            d = np.min([_depth(piece, P[outside]) for piece in pieces], axis=0)
-            worst = max(worst, float(d.max()))
-    return worst
+    if not fit.spheres:
+        return 0.0
+    C = np.array([c for c, _ in fit.spheres])
+    R = np.array([r for _, r in fit.spheres])
+    return float(sphere_overshoots(C, R, pieces, rng, per_sphere).max())
 
 
 def fit_robot(robot, overshoot: float = DEFAULT_OVERSHOOT, coverage: float = DEFAULT_COVERAGE,
