@@ -83,9 +83,10 @@ def main() -> None:
              f"{os.cpu_count()} cores, {time.strftime('%Y-%m-%d %H:%M')}, load average "
              f"{load_before:.1f} (before); one fresh process per robot, one thread; the "
              "process's CPU time up to the end of `fit_robot` (imports, loading the meshes, "
-             "the fit with its own checks) and its peak memory; coverage is the smallest over the links (the fit's "
-             "10,000 samples / 20,000 fresh ones), overshoot the largest (the fit's 200 "
-             "points per sphere / 1,000 fresh ones), on the URDF's collision meshes.\n\n"
+             "the fit with its own checks) and its peak memory; coverage is the smallest "
+             "over the links (the fit's 10,000 samples / 20,000 fresh ones), overshoot the "
+             "largest (the fit's 200 points per sphere / 1,000 fresh ones), on the URDF's "
+             "collision meshes.\n\n"
              "| robot | triangles | links | spheres | CPU | peak memory | coverage | "
              "overshoot (worst link) | goals met |\n|---|---|---|---|---|---|---|---|---|\n"
              + "\n".join(rows) + f"\n\nLoad average after: {os.getloadavg()[0]:.1f}.")

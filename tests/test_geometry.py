@@ -436,3 +436,43 @@ def test_spheres_command_errors(runner, tmp_path):
     assert ok.exit_code == 0 and "panda_hand" in ok.stderr + ok.output
     assert out.read_text().startswith("# treespec spheres panda") and "link: panda_hand" in \
         out.read_text()
+
+
+def test_the_inside_index_counts_the_crossings_of_brute_force(rng):
+    """The grid-indexed ray test against every triangle compared with every point."""
+    from treespec.spec.models import UrdfRobotSpec
+    from treespec.spec.source import SourceMap
+    from treespec.tree.geometry.spheres import RAYS, _RayIndex, link_pieces
+    from treespec.tree.robot import build_urdf_robot
+
+    robot = build_urdf_robot(UrdfRobotSpec(urdf="panda"), ROOT_DIR, SourceMap("t"))
+    piece = link_pieces(robot)["panda_link4"][0]
+    V, F = piece.V, piece.F
+    lo, hi = V.min(0), V.max(0)
+    P = rng.uniform(lo - 0.02, hi + 0.02, (400, 3))
+    for d in RAYS:
+        d = d / np.linalg.norm(d)
+        a, b, c = (V[F[:, k]] for k in range(3))
+        e1, e2 = b - a, c - a  # Moller-Trumbore, every pair
+        h = np.cross(d, e2)
+        det = np.einsum("ij,ij->i", e1, h)
+        s = P[:, None, :] - a[None]
+        u = np.einsum("pij,ij->pi", s, h) / det
+        q = np.cross(s, e1[None])
+        v = (q @ d) / det
+        t = np.einsum("ij,pij->pi", e2, q) / det
+        brute = ((u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)).sum(1)
+        assert np.array_equal(_RayIndex(V, F, d).crossings(P), brute)
+
+
+def test_a_detailed_mesh_fits_in_bounded_memory(tmp_path):
+    """The xArm7 (41,000 triangles; the inside test once needed 4.2 GiB) under the hostile
+    corpus's 3 GiB address-space limit."""
+    import sys
+
+    from hostile import run_limited
+
+    proc = run_limited([sys.executable, "-m", "treespec.cli", "spheres", "xarm7", "-o",
+                        str(tmp_path / "b.yaml")], tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "link7:" in (tmp_path / "b.yaml").read_text()
