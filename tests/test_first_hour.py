@@ -214,3 +214,19 @@ def test_every_named_robot_is_a_file_of_example_robot_data():
 
     missing = [name for name, path in ROBOTS.items() if not (robots_dir() / path).is_file()]
     assert missing == []
+
+
+def test_columns_that_are_not_joints_are_named_and_can_be_left_out(planar):
+    (planar / "l.yaml").write_text(LEARN)
+    t = np.linspace(0, 2, 40)
+    rows = np.column_stack([t, np.exp(-t) * 0.5, np.exp(-t) * 0.2, np.ones_like(t), t * 3])
+    np.savetxt(planar / "d.csv", rows, delimiter=",", header="t,q0,q1,gripper,force",
+               comments="")
+    proc = cli(["train", "l.yaml", "--demos", "d.csv", "-o", "w"], planar)
+    assert_refused(proc, "unknown joint 'gripper'")
+    assert "train.ignore_columns" in proc.stderr
+    (planar / "l2.yaml").write_text(LEARN.replace(
+        "train: {epochs: 1,", "train: {ignore_columns: [gripper, force], epochs: 1,"))
+    proc = cli(["train", "l2.yaml", "--demos", "d.csv", "-o", "w2"], planar)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "on 40 states" in proc.stdout

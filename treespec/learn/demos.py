@@ -63,7 +63,9 @@ def _check(name: str, t, q, joints: list[str], robot, locked: set[str]) -> list[
         cols.append(joints.index(j))
     for j in joints:
         if j not in robot.joint_names and j not in locked:
-            raise DemoError(f"{name}: unknown joint '{j}'" + did_you_mean(j, robot.joint_names))
+            raise DemoError(f"{name}: unknown joint '{j}'" + did_you_mean(j, robot.joint_names)
+                            + " (a column that is not a joint: list it in the spec's "
+                            "train.ignore_columns)")
     return cols
 
 
@@ -96,11 +98,14 @@ def load_spec_demos(tree, path: str | Path) -> list[Demo]:
     """Demonstrations read with the settings of the spec's ``train:`` section."""
     t = tree.source.spec.train
     demos = load_demos(path, tree.robot, getattr(tree.source.spec.robot, "locked", {}),
-                       t.savgol_window, t.savgol_order)
+                       t.savgol_window, t.savgol_order, t.ignore_columns)
     return [trim_start(d, t.trim) for d in demos]
 
 
-def load_demos(path: str | Path, robot, locked=(), window: int = 9, order: int = 3) -> list[Demo]:
+def load_demos(path: str | Path, robot, locked=(), window: int = 9, order: int = 3,
+               ignore=()) -> list[Demo]:
+    """Demonstrations of ``robot``'s joints; columns of ``locked`` joints and the ``ignore``
+    columns are left out, any other column that is not a joint is an error."""
     path = Path(path)
     if not path.exists():
         raise DemoError(f"{path}: no such file or folder")
@@ -115,7 +120,7 @@ def load_demos(path: str | Path, robot, locked=(), window: int = 9, order: int =
                         "of .csv files")
     demos = []
     for name, joints, t, q, qd in raw:
-        cols = _check(name, t, q, joints, robot, set(locked))
+        cols = _check(name, t, q, joints, robot, set(locked) | set(ignore))
         q = q[:, cols]
         if qd is not None and qd.shape != (t.shape[0], len(joints)):
             raise DemoError(f"{name}: qd has shape {qd.shape}, q {(t.shape[0], len(joints))}")

@@ -380,6 +380,10 @@ class TrainSpec(Model):
 
     demos: str | None = Field(None, description="an .npz file or a folder of CSV files, "
                               "relative to the spec")
+    ignore_columns: list[Annotated[str, Field(min_length=1, max_length=200)]] = Field(
+        default_factory=list, max_length=1000, description="columns of the demonstrations "
+        "that are not joints of the robot (a gripper command, a force, a label): left out "
+        "when the demonstrations are read")
     mode: Literal["end_to_end", "independent", "single_link", "joint_space"] = Field("end_to_end",
         description="end_to_end (the paper's eq. 12), independent, single_link or joint_space")
     single_link: str | None = Field(None, description="the learned leaf of single_link mode")
