@@ -169,10 +169,15 @@ class _Builder:
         return str(key)
 
 
+# libyaml's parser when PyYAML was built with it (about 15x faster; the same events, nodes
+# and marks), else PyYAML's own
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def _check_events(text: str, file: str) -> None:
     """Refuse nesting deeper than ``MAX_DEPTH`` before composing (PyYAML's composer recurses)."""
     depth = 0
-    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+    for event in yaml.parse(text, Loader=_LOADER):
         if isinstance(event, yaml.CollectionStartEvent):
             depth += 1
             if depth > MAX_DEPTH:
@@ -189,11 +194,13 @@ def load_yaml(text: str, file: str) -> tuple[Any, SourceMap]:
                               f"long; treespec reads specs up to {MAX_BYTES}"))
     try:
         _check_events(text, file)
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        node = yaml.compose(text, Loader=_LOADER)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)
         msg = f"YAML syntax error: {exc.problem or exc.context}"
+        if "maximum nesting depth" in str(exc.problem):  # libyaml's own bound, above ours
+            msg = f"the spec nests deeper than {MAX_DEPTH} levels"
         raise SpecError(Issue(Location(file, line, col), "", msg)) from None
     except yaml.YAMLError as exc:
         raise SpecError(Issue(Location(file, 1, 1), "", f"YAML error: {exc}")) from None
