@@ -149,3 +149,13 @@ def test_a_damaged_cached_library_is_built_again_not_loaded(damage, tmp_path):
         size, digest = lib.with_name(lib.name + ".sha256").read_text().split()
         assert int(size) == lib.stat().st_size
     assert os.environ.get("TREESPEC_CACHE") != str(cache)
+
+
+@pytest.mark.parametrize("text,words", [
+    ("treespec: 1\nname: '\ud800'\n", "2:8: a character that is not text"),
+    ("treespec: 1\nname: a\x00b\n", "unacceptable character #x0000"),
+])
+def test_spec_text_from_the_api_with_characters_that_are_not_text(text, words, tmp_path):
+    """load_spec_text gets a str that no file decoding checked (libyaml reads UTF-8)."""
+    proc = api(f"from treespec.spec import load_spec_text\nload_spec_text({text!r})", tmp_path)
+    assert_refused(proc, words)

@@ -193,6 +193,13 @@ def load_yaml(text: str, file: str) -> tuple[Any, SourceMap]:
         raise SpecError(Issue(Location(file, 1, 1), "", f"the spec is {len(text)} characters "
                               f"long; treespec reads specs up to {MAX_BYTES}"))
     try:
+        text.encode("utf-8")  # libyaml reads UTF-8: a lone surrogate cannot be given to it
+    except UnicodeEncodeError as exc:
+        line = text.count("\n", 0, exc.start) + 1
+        col = exc.start - text.rfind("\n", 0, exc.start)
+        raise SpecError(Issue(Location(file, line, col), "", "a character that is not text "
+                              f"(the lone surrogate {ascii(text[exc.start])})")) from None
+    try:
         _check_events(text, file)
         node = yaml.compose(text, Loader=_LOADER)
     except yaml.MarkedYAMLError as exc:
