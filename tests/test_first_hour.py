@@ -230,3 +230,11 @@ def test_columns_that_are_not_joints_are_named_and_can_be_left_out(planar):
     proc = cli(["train", "l2.yaml", "--demos", "d.csv", "-o", "w2"], planar)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "on 40 states" in proc.stdout
+
+
+def test_an_unknown_frame_points_to_the_robot_command(planar):
+    text = (planar / "spec.yaml").read_text().replace("frame: link3", "frame: lnk3")
+    (planar / "u.yaml").write_text(text)
+    proc = cli(["validate", "u.yaml"], planar)
+    assert_refused(proc, "unknown frame 'lnk3'; known: ")
+    assert "did you mean 'link3'?" in proc.stderr and "`treespec robot <robot>`" in proc.stderr

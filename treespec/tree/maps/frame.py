@@ -5,6 +5,9 @@ from __future__ import annotations
 from ...errors import SpecError, did_you_mean
 from .base import EdgeMap, MapContext
 
+# the known-list holds links and joints alike; this command lists them apart
+FRAMES_HINT = " (`treespec robot <robot>` lists the links, joints and frames apart)"
+
 
 class FrameMap(EdgeMap):
     from_config = True
@@ -24,7 +27,8 @@ class FrameMap(EdgeMap):
                                     "this spec's robot is a point system"))
         elif self.spec.frame not in ctx.robot.frame_names:
             issues.append(ctx.issue("frame", f"unknown frame '{self.spec.frame}'"
-                                    + did_you_mean(self.spec.frame, ctx.robot.frame_names)))
+                                    + did_you_mean(self.spec.frame, ctx.robot.frame_names)
+                                    + FRAMES_HINT))
         if issues:
             raise SpecError(issues)
 

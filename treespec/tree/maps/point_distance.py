@@ -12,7 +12,7 @@ import casadi as ca
 
 from ...errors import SpecError, did_you_mean
 from ..geometry.distance import safe_norm
-from .frame import FrameMap
+from .frame import FRAMES_HINT, FrameMap
 
 
 class PointDistance(FrameMap):
@@ -24,7 +24,7 @@ class PointDistance(FrameMap):
         if self.spec.other_frame not in ctx.robot.frame_names:
             raise SpecError(ctx.issue("other_frame", f"unknown frame '{self.spec.other_frame}'"
                                       + did_you_mean(self.spec.other_frame,
-                                                     ctx.robot.frame_names)))
+                                                     ctx.robot.frame_names) + FRAMES_HINT))
         return 1
 
     def forward_config(self, kin, P):
