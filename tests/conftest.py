@@ -52,6 +52,21 @@ PANDA_ROBOT = """robot:
   locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
 """
 EXAMPLES = sorted((ROOT / "examples").glob("*.yaml"))
+# a point system with one small learned leaf, trained for one epoch: the command-line tests'
+LEARN = ("treespec: 1\nname: h\nrobot: {dof: 2}\nleaves:\n  f: {node: root, type: learned, "
+         "goal: [0.0, 0.0], layers: 2, features: 8, hidden: [8]}\n  limits: {node: root, "
+         "type: posture}\ntrain: {epochs: 1, batch_size: 16}\n")
+
+
+def write_learn(folder: Path, starts=((0.5, 0.2),)) -> None:
+    """LEARN as ``folder/l.yaml`` and ``folder/d.npz``: one decaying demonstration per
+    start (40 samples over 2 s)."""
+    from treespec.learn.demos import save_demos_npz
+
+    (folder / "l.yaml").write_text(LEARN)
+    t = np.linspace(0, 2, 40)
+    save_demos_npz(folder / "d.npz", ["q0", "q1"],
+                   [(t, np.stack([np.exp(-t) * a, np.exp(-t) * b], 1)) for a, b in starts])
 
 
 # tool caches that running the suite may write into the checkout (Python's and pytest's)
@@ -126,6 +141,14 @@ def central_jacobian(f, x: np.ndarray, h: float = 1e-6) -> np.ndarray:
         e[i] = h
         cols.append((np.asarray(f(x + e)) - np.asarray(f(x - e))) / (2 * h))
     return np.stack(cols, axis=-1)
+
+
+@pytest.fixture
+def planar(tmp_path):
+    """The planar example and its URDF copied into a folder of the test's own."""
+    shutil.copy(ROOT / "examples" / "planar_reach.yaml", tmp_path / "spec.yaml")
+    shutil.copy(ROOT / "examples" / "planar3.urdf", tmp_path / "planar3.urdf")
+    return tmp_path
 
 
 @pytest.fixture

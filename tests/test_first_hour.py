@@ -3,27 +3,16 @@ round trips they try (issue 31, "a first hour without surprises")."""
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import LEARN, write_learn
 from hostile import assert_refused, cli
 
 from treespec.errors import did_you_mean
 
 ROOT = Path(__file__).resolve().parents[1]
-PLANAR = ROOT / "examples" / "planar_reach.yaml"
-LEARN = ("treespec: 1\nname: h\nrobot: {dof: 2}\nleaves:\n  f: {node: root, type: learned, "
-         "goal: [0.0, 0.0], layers: 2, features: 8, hidden: [8]}\n  limits: {node: root, "
-         "type: posture}\ntrain: {epochs: 1, batch_size: 16}\n")
-
-
-@pytest.fixture
-def planar(tmp_path):
-    shutil.copy(PLANAR, tmp_path / "spec.yaml")
-    shutil.copy(ROOT / "examples" / "planar3.urdf", tmp_path / "planar3.urdf")
-    return tmp_path
 
 
 @pytest.mark.parametrize("text,words", [
@@ -68,11 +57,7 @@ def test_a_start_outside_the_limits_is_named_with_a_degrees_hint(planar):
 
 
 def test_weights_for_a_spec_without_learned_leaves_say_that_first(planar):
-    (planar / "l.yaml").write_text(LEARN)
-    t = np.linspace(0, 2, 40)
-    from treespec.learn.demos import save_demos_npz
-    save_demos_npz(planar / "d.npz", ["q0", "q1"],
-                   [(t, np.stack([np.exp(-t) * 0.5, np.exp(-t) * 0.2], 1))])
+    write_learn(planar)
     assert cli(["train", "l.yaml", "--demos", "d.npz", "-o", "w"], planar).returncode == 0
     proc = cli(["compile", "spec.yaml", "--weights", "w/weights.safetensors", "-o", "c"],
                planar)
@@ -104,11 +89,7 @@ def test_training_threads_are_chosen_and_recorded(planar, extra, threads):
     """One torch thread unless asked (train.threads, --threads), and run.json says so."""
     import json
 
-    (planar / "l.yaml").write_text(LEARN)
-    t = np.linspace(0, 2, 40)
-    from treespec.learn.demos import save_demos_npz
-    save_demos_npz(planar / "d.npz", ["q0", "q1"],
-                   [(t, np.stack([np.exp(-t) * 0.5, np.exp(-t) * 0.2], 1))])
+    write_learn(planar)
     env = {"OMP_NUM_THREADS": ""}
     proc = cli(["train", "l.yaml", "--demos", "d.npz", "-o", "w", *extra], planar, env)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -119,13 +100,9 @@ def test_training_restores_the_callers_thread_count(tmp_path):
     import torch
 
     import treespec
-    from treespec.learn.demos import save_demos_npz
     from treespec.learn.train import TrainConfig, train
 
-    (tmp_path / "l.yaml").write_text(LEARN)
-    t = np.linspace(0, 2, 40)
-    save_demos_npz(tmp_path / "d.npz", ["q0", "q1"],
-                   [(t, np.stack([np.exp(-t) * 0.5, np.exp(-t) * 0.2], 1))])
+    write_learn(tmp_path)
     tree = treespec.load(tmp_path / "l.yaml")
     before = torch.get_num_threads()
     config = TrainConfig.from_spec(tree.source.spec, threads=2)
@@ -136,19 +113,10 @@ def test_training_restores_the_callers_thread_count(tmp_path):
         TrainConfig.from_spec(tree.source.spec, threads=0)
 
 
-def _learn_with_demos(folder: Path) -> None:
-    (folder / "l.yaml").write_text(LEARN)
-    t = np.linspace(0, 2, 40)
-    from treespec.learn.demos import save_demos_npz
-    save_demos_npz(folder / "d.npz", ["q0", "q1"],
-                   [(t, np.stack([np.exp(-t) * 0.5, np.exp(-t) * 0.2], 1)),
-                    (t, np.stack([np.exp(-t) * -0.4, np.exp(-t) * 0.3], 1))])
-
-
 def test_no_learned_leaves_the_learned_leaves_out(planar):
     import json
 
-    _learn_with_demos(planar)
+    write_learn(planar, ((0.5, 0.2), (-0.4, 0.3)))
     proc = cli(["compile", "l.yaml", "--no-learned", "-o", "c"], planar)
     assert proc.returncode == 0 and "untrained" not in proc.stderr, proc.stderr
     leaves = json.loads((planar / "c" / "manifest.json").read_text())["leaves"]

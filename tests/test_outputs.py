@@ -14,24 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import LEARN
 from hostile import assert_refused, cli
 
 import treespec
 from treespec.files import MARK, OutputError, OutputFolder, check_output_folder
-
-ROOT = Path(__file__).resolve().parents[1]
-PLANAR = ROOT / "examples" / "planar_reach.yaml"
-LEARN = ("treespec: 1\nname: h\nrobot: {dof: 2}\nleaves:\n  f: {node: root, type: learned, "
-         "goal: [0.0, 0.0], layers: 2, features: 8, hidden: [8]}\n  limits: {node: root, "
-         "type: posture}\ntrain: {epochs: 1, batch_size: 16}\n")
-
-
-@pytest.fixture
-def planar(tmp_path):
-    """The planar example and its URDF copied into a folder of the test's own."""
-    shutil.copy(PLANAR, tmp_path / "spec.yaml")
-    shutil.copy(ROOT / "examples" / "planar3.urdf", tmp_path / "planar3.urdf")
-    return tmp_path
 
 
 @pytest.fixture

@@ -255,11 +255,11 @@ def train(spec: Path, demos: Path | None, mode: str | None, out: Path, epochs, b
         config.snapshot_every = config.checkpoint_every
     path = _demos_path(tree, demos)
     from .files import check_output_folder
+    from .learn.train import OUTPUTS
 
+    # before the demonstrations are read (train checks again, without the starts file)
     check_output_folder(out, "treespec train", [*tree.input_files(), path, select_starts],
-                        force or resume, also=("weights.safetensors", "checkpoint.safetensors",
-                                               "loss.csv", "loss.png", "run.json",
-                                               "selection.csv", "rollout.csv", "seeds.csv"))
+                        force or resume, also=OUTPUTS)
     from .learn.data import build_training_data
 
     loaded = _load_demos(tree, path)  # read once: for the report and for training
