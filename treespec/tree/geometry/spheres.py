@@ -24,6 +24,7 @@ of example-robot-data, up to the SO-101's 399,000 triangles).
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -156,10 +157,14 @@ RAYS = (np.array([0.5773, 0.5774, 0.5775]), np.array([-0.6, 0.7, -0.3873]),
 
 
 def _inside(piece: Piece, P: np.ndarray) -> np.ndarray:
-    """Points inside the piece's closed surface: odd crossings of a ray, 3 rays voting."""
+    """Points inside the piece's surface by the nonzero rule: the winding number along
+    a ray (crossings counted with the sign of the triangle's normal along the ray) is not
+    zero, 3 rays voting. Parity would call the overlap of two shells outside: CAD
+    exports often hold a link as overlapping closed parts (the UR10's forearm), and
+    there parity finds sphere points 3 cm deep in the mesh to be outside it."""
     if piece.rays is None:
         piece.rays = [_RayIndex(piece.V, piece.F, d) for d in RAYS]
-    votes = sum(index.crossings(P) % 2 for index in piece.rays)
+    votes = sum((index.winding(P) != 0).astype(int) for index in piece.rays)
     return np.asarray(votes) >= 2
 
 
@@ -212,9 +217,20 @@ class _RayIndex:
 
     def crossings(self, P: np.ndarray) -> np.ndarray:
         """How many triangles the ray from each point crosses."""
-        count = np.zeros(len(P), int)
+        i, j = self._hits(P)
+        return np.bincount(i, minlength=len(P))
+
+    def winding(self, P: np.ndarray) -> np.ndarray:
+        """The ray's crossings counted +1 where it leaves through a triangle (its normal
+        along the ray) and -1 where it enters: the winding number of a closed surface
+        about each point, whatever the number of shells that overlap there."""
+        i, j = self._hits(P)
+        return np.bincount(i, weights=np.sign(self.along[j]), minlength=len(P)).astype(int)
+
+    def _hits(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(point, triangle) index pairs of every crossing of a ray from a point."""
         if not len(self.a) or not len(P):
-            return count
+            return np.zeros(0, int), np.zeros(0, int)
         Q = np.stack([P @ self.u, P @ self.w], 1)
         outside = ((Q < self.origin) | (Q > self.origin + self.g * self.size)).any(1)
         pc = self._cell(Q)
@@ -246,13 +262,43 @@ class _RayIndex:
         gamma = (d00 * d21 - d01 * d20) / den
         t = ((self.a[j] - P[i]) * self.normal[j]).sum(1) / self.along[j]
         hit = ok & (beta >= 0) & (gamma >= 0) & (beta + gamma <= 1) & (t > 0)
-        return np.bincount(i[hit], minlength=len(P))
+        return i[hit], j[hit]
+
+
+def _primitive_distance(shape, X: np.ndarray) -> np.ndarray | None:
+    """Distance from points in a primitive's own frame to its surface, from inside or
+    outside; None for a mesh. Written out because coal's distance from a point inside a
+    cylinder is its penetration depth along the radius only (a point 2 cm under a cap
+    of a cylinder 5 cm in radius gets 5 cm), which made the spheres there too big."""
+    kind = type(shape).__name__
+    if kind == "Sphere":
+        return np.abs(np.linalg.norm(X, axis=1) - shape.radius)
+    if kind == "Box":
+        e = np.abs(X) - np.asarray(shape.halfSide, float)
+        out = np.linalg.norm(np.maximum(e, 0.0), axis=1)
+        return np.where((e <= 0).all(1), -e.max(1), out)
+    if kind == "Cylinder":
+        e = np.stack([np.linalg.norm(X[:, :2], axis=1) - shape.radius,
+                      np.abs(X[:, 2]) - shape.halfLength], 1)
+        out = np.linalg.norm(np.maximum(e, 0.0), axis=1)
+        return np.where((e <= 0).all(1), -e.max(1), out)
+    if kind == "Capsule":
+        h = shape.halfLength
+        axis = np.stack([np.zeros(len(X)), np.zeros(len(X)), np.clip(X[:, 2], -h, h)], 1)
+        return np.abs(np.linalg.norm(X - axis, axis=1) - shape.radius)
+    return None
 
 
 def _depth(piece: Piece, P: np.ndarray) -> np.ndarray:
-    """Distance from each point to the piece's surface (coal; unsigned)."""
+    """Distance from each point to the piece's surface (unsigned): written out for the
+    primitives, coal's BVH query for meshes."""
     import coal
 
+    R = np.asarray(piece.transform.getRotation())
+    t = np.asarray(piece.transform.getTranslation())
+    exact = _primitive_distance(piece.shape, (np.asarray(P, float) - t) @ R)
+    if exact is not None:
+        return exact
     point, req = coal.Sphere(0.0), coal.DistanceRequest()
     out = np.empty(len(P))
     for i, p in enumerate(P):
@@ -263,7 +309,8 @@ def _depth(piece: Piece, P: np.ndarray) -> np.ndarray:
     return out
 
 
-def _candidates(pieces: list[Piece], per_axis: int, rng) -> tuple[np.ndarray, np.ndarray]:
+def _candidates(pieces: list[Piece], per_axis: int, rng, step: float,
+                discs: float) -> tuple[np.ndarray, np.ndarray]:
     """Points inside the link's geometry, and their depth in the piece holding them: a
     grid, and around its deepest third a few random points within half a cell (the
     medial axis seldom lies on a grid line; a point closer to a centre than that centre's
@@ -271,7 +318,8 @@ def _candidates(pieces: list[Piece], per_axis: int, rng) -> tuple[np.ndarray, np
     centres, depths = [], []
     for piece in pieces:
         lo, hi = piece.V.min(0), piece.V.max(0)
-        axes = [np.linspace(lo[k], hi[k], per_axis + 2)[1:-1] for k in range(3)]
+        count = np.clip(np.ceil((hi - lo) / (GRID_STEP * step)), 1, per_axis).astype(int)
+        axes = [np.linspace(lo[k], hi[k], count[k] + 2)[1:-1] for k in range(3)]
         G = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
         G = G[_inside(piece, G)]
         if not len(G):
@@ -279,7 +327,7 @@ def _candidates(pieces: list[Piece], per_axis: int, rng) -> tuple[np.ndarray, np
         D = _depth(piece, G)
         centres.append(G)
         depths.append(D)
-        cell = (hi - lo) / (per_axis + 1)
+        cell = (hi - lo) / (count + 1)
         deep = D >= np.quantile(D, 2.0 / 3.0)
         jitter = rng.uniform(-0.5, 0.5, (int(deep.sum()), REFINE, 3)) * cell
         near = np.linalg.norm(jitter, axis=2) < D[deep][:, None]
@@ -287,50 +335,176 @@ def _candidates(pieces: list[Piece], per_axis: int, rng) -> tuple[np.ndarray, np
         if len(J):
             centres.append(J)
             depths.append(_depth(piece, J))
-    if not centres:  # a very thin piece: its vertices' centroid, at no depth
-        return (np.array([np.mean(p.V, 0) for p in pieces]), np.zeros(len(pieces)))
+    C, D = _surface_candidates(pieces, step, max(SURFACE_CANDIDATES, 2 * discs), rng)
+    centres.append(C)
+    depths.append(D)
     return np.concatenate(centres), np.concatenate(depths)
 
 
-def _covers(S: np.ndarray, C: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """covers[i, j]: sample i lies in sphere j (|s - c|^2 <= r^2, without an (n, m, 3) array;
-    in float32 about the link's centre, which is exact to well below a micrometre here)."""
+GRID_STEP = 0.25  # the grid is no finer than this fraction of the overshoot: a centre
+# moved by less than that changes a sphere's reach by less than the bound's tolerance
+SURFACE_CANDIDATES = 1000  # surface points, each with points under it, per link, fewest
+MAX_SURFACE_CANDIDATES = 20_000  # and most (2 per disc between)
+
+
+def _surface_candidates(pieces: list[Piece], step: float, count: float,
+                        rng) -> tuple[np.ndarray, np.ndarray]:
+    """Points on the surface (depth 0) and under it along the normal, ``step`` and 2
+    ``step`` deep, on either side (a mesh's triangles may face in or out; the inside test
+    keeps the side that is inside). A sphere centred on the surface reaches no farther
+    than its radius past it whatever the mesh, so every part of the surface can be
+    covered within the bound: thin plates and shells the grid misses, and meshes whose
+    inside cannot be told."""
+    areas = [p.area() for p in pieces]
+    total = sum(float(a.sum()) for a in areas)
+    centres, depths = [], []
+    for piece, area in zip(pieces, areas, strict=True):
+        n = int(np.ceil(min(count, MAX_SURFACE_CANDIDATES) * float(area.sum()) /
+                        max(total, 1e-300)))
+        if not n or not area.sum():
+            continue
+        tri = rng.choice(len(area), size=n, p=area / area.sum())
+        a, b, c = (piece.V[piece.F[tri, k]] for k in range(3))
+        u, v = rng.random(n), rng.random(n)
+        flip = u + v > 1
+        u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+        S = a + u[:, None] * (b - a) + v[:, None] * (c - a)
+        normal = np.cross(b - a, c - a)
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+        under = np.concatenate([S + k * step * normal for k in (-2, -1, 1, 2)])
+        under = under[_inside(piece, under)]
+        centres += [S, under]
+        depths += [np.zeros(len(S)), _depth(piece, under) if len(under) else np.zeros(0)]
+    return np.concatenate(centres), np.concatenate(depths)
+
+
+def _balls(C: np.ndarray, R: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """balls[j, i]: sample i lies in sphere j (|s - c|^2 <= r^2, without an (m, n, 3)
+    array; in float32 about the samples' centre, which is exact to well below a
+    micrometre here)."""
     o = S.mean(0)
     S32, C32 = (S - o).astype(np.float32), (C - o).astype(np.float32)
-    M = S32 @ C32.T  # |s - c|^2 <= r^2  <=>  2 s.c + r^2 - |c|^2 >= |s|^2, in place
+    M = C32 @ S32.T  # |s - c|^2 <= r^2  <=>  2 s.c + r^2 - |c|^2 >= |s|^2, in place
     M *= 2.0
-    M += (R * R - (C * C - 2.0 * C * o + o * o).sum(1)).astype(np.float32)[None]
-    return M >= (S32 * S32).sum(1)[:, None]
+    M += (R * R - (C * C - 2.0 * C * o + o * o).sum(1)).astype(np.float32)[:, None]
+    return M >= (S32 * S32).sum(1)[None]
+
+
+def _covers(S: np.ndarray, C: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """covers[i, j]: sample i lies in sphere j."""
+    return _balls(C, R, S).T
+
+
+class _Incidence:
+    """Which samples each candidate covers: a (candidates x samples) boolean array while
+    that is at most DENSE_PAIRS entries, else compressed columns (candidate j covers
+    the samples ``index[start[j]:start[j + 1]]``) computed a block of candidates at a
+    time, so memory holds the pairs that meet (4 bytes each) and one block."""
+
+    def __init__(self, S: np.ndarray, C: np.ndarray, R: np.ndarray):
+        self.samples = len(S)
+        self.dense: np.ndarray | None = None
+        if len(S) * len(C) <= DENSE_PAIRS:
+            self.dense = _balls(C, R, S)
+            self.sizes = self.dense.sum(1)
+            return
+        block = max(1, DENSE_PAIRS // max(len(S), 1))
+        counts, parts = [], []
+        for s in range(0, len(C), block):
+            j, i = np.nonzero(_balls(C[s:s + block], R[s:s + block], S))  # by candidate
+            counts.append(np.bincount(j, minlength=len(C[s:s + block])))
+            parts.append(i.astype(np.int32))
+        self.start = np.zeros(len(C) + 1, np.int64)
+        np.cumsum(np.concatenate(counts), out=self.start[1:])
+        self.index = np.concatenate(parts)
+        self.sizes = np.diff(self.start)
+
+    def members(self, j: int) -> np.ndarray:
+        if self.dense is not None:
+            return np.flatnonzero(self.dense[j])
+        return self.index[self.start[j]:self.start[j + 1]]
+
+    def count(self) -> np.ndarray:
+        """How many candidates cover each sample."""
+        if self.dense is not None:
+            return self.dense.sum(0)
+        return np.bincount(self.index, minlength=self.samples)
+
+
+DENSE_PAIRS = 1 << 26  # samples x candidates held as one boolean array, at most
 
 
 def _greedy(S: np.ndarray, C: np.ndarray, R: np.ndarray, target: float) -> list[int]:
-    """Candidates chosen, one at a time, until ``target`` of S is covered."""
-    covers = _covers(S, C, R)
+    """Candidates chosen, one at a time (the one that covers most samples not yet
+    covered), until ``target`` of S is covered. With the dense incidence, each pick takes
+    the samples it covers off every candidate's gain (the whole cover costs one pass over
+    the array); with the compressed one, lazily: a gain only falls as the cover grows,
+    so the candidate on top of a heap of gains known so far is counted again and taken
+    if it still beats the next."""
+    cover = _Incidence(S, C, R)
     covered = np.zeros(len(S), bool)
+    done = 0
     chosen: list[int] = []
-    while covered.mean() < target and len(chosen) < len(C):
-        gain = covers[~covered].sum(0)
-        best = int(np.argmax(gain))
-        if gain[best] == 0:
-            break
-        chosen.append(best)
-        covered |= covers[:, best]
+    if cover.dense is not None:
+        gain = cover.sizes.astype(np.int64)
+        while done < target * len(S) and len(chosen) < len(C):
+            j = int(np.argmax(gain))
+            if gain[j] == 0:
+                break
+            new = np.flatnonzero(cover.dense[j] & ~covered)
+            chosen.append(j)
+            covered[new] = True
+            done += len(new)
+            gain -= cover.dense[:, new].sum(1)
+        return chosen
+    heap = [(-int(n), j) for j, n in enumerate(cover.sizes) if n]
+    heapq.heapify(heap)
+    while done < target * len(S) and heap:
+        _, j = heapq.heappop(heap)
+        rows = cover.members(j)
+        new = rows[~covered[rows]]
+        if not len(new):
+            continue
+        if heap and len(new) < -heap[0][0]:
+            heapq.heappush(heap, (-len(new), j))
+            continue
+        chosen.append(j)
+        covered[new] = True
+        done += len(new)
     return chosen
 
 
 def _prune(S: np.ndarray, C: np.ndarray, R: np.ndarray, chosen: list[int],
            target: float) -> list[int]:
     """Drop spheres, smallest first, while the rest still cover ``target`` of S."""
-    covers = _covers(S, C[chosen], R[chosen])
-    keep = list(range(len(chosen)))
-    for k in sorted(keep, key=lambda k: R[chosen[k]]):
-        rest = [j for j in keep if j != k]
-        if rest and covers[:, rest].any(1).mean() >= target:
-            keep = rest
-    return [chosen[k] for k in keep]
+    if not chosen:
+        return chosen
+    cover = _Incidence(S, C[chosen], R[chosen])
+    count = cover.count()  # spheres covering each sample
+    covered = int((count > 0).sum())
+    keep = np.ones(len(chosen), bool)
+    for k in sorted(range(len(chosen)), key=lambda k: R[chosen[k]]):
+        rows = cover.members(k)
+        lost = int((count[rows] == 1).sum())
+        if keep.sum() > 1 and covered - lost >= target * len(S):
+            keep[k] = False
+            count[rows] -= 1
+            covered -= lost
+    return [c for c, kept in zip(chosen, keep, strict=True) if kept]
 
 
 MAX_ROUNDS = 8  # fits that leave out the spheres reaching too far, then fit again
+FIT_SAMPLES = (4000, 200_000)  # surface samples the cover is chosen on, fewest and most
+SAMPLES_PER_DISC = 10  # of them per disc a sphere on the surface covers (radius ~overshoot)
+
+
+def _discs(pieces: list[Piece], overshoot: float) -> float:
+    """The link's area in discs of the smallest sphere's radius: how many spheres a
+    thin link may need, and so how finely its surface is sampled. A fixed number of
+    samples would be too few on a large link (Baxter's pedestal, 2.4 m^2): the cover
+    fitted to them leaves gaps between them that fresh samples find."""
+    area = sum(float(p.area().sum()) for p in pieces)
+    return area / (np.pi * (0.95 * overshoot) ** 2)
 
 
 def fit_link(link: str, pieces: list[Piece], rng, overshoot: float = DEFAULT_OVERSHOOT,
@@ -342,9 +516,10 @@ def fit_link(link: str, pieces: list[Piece], rng, overshoot: float = DEFAULT_OVE
     surface. A sphere found to reach too far (its centre outside a mesh that is not
     closed, where the inside test cannot be trusted) is left out of the candidates and
     the link is fitted again, up to MAX_ROUNDS times."""
-    C, depth = _candidates(pieces, per_axis, rng)
+    discs = _discs(pieces, overshoot)
+    C, depth = _candidates(pieces, per_axis, rng, overshoot, discs)
     R = depth + 0.95 * overshoot  # a margin under the limit for the measured overshoot
-    S = sample_surface(pieces, 4000, rng)
+    S = sample_surface(pieces, int(np.clip(SAMPLES_PER_DISC * discs, *FIT_SAMPLES)), rng)
     check = sample_surface(pieces, 10_000, rng)
     target = min(1.0, coverage + 0.25 * (1 - coverage))  # fresh samples vary by ~0.1 %
     margin = 3.0 * np.sqrt(coverage * (1.0 - coverage) / len(check))
