@@ -37,11 +37,11 @@ robot = _robot_of(sys.argv[1])
 fits = fit_robot(robot)
 use = resource.getrusage(resource.RUSAGE_SELF)
 cpu = use.ru_utime + use.ru_stime  # the whole command so far: imports, meshes, the fit
+peak = use.ru_maxrss * 1024  # the same span, not the check below
 pieces = link_pieces(robot)
 rng = np.random.default_rng(1)
 check = [(coverage_of(f, sample_surface(pieces[f.link], 20000, rng)),
           measured_overshoot(f, pieces[f.link], rng, 1000)) for f in fits]
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 print(json.dumps({"cpu": cpu, "peak": peak, "links": len(fits),
                   "triangles": sum(f.triangles for f in fits),
                   "spheres": sum(len(f.spheres) for f in fits),
@@ -83,8 +83,9 @@ def main() -> None:
              f"{os.cpu_count()} cores, {time.strftime('%Y-%m-%d %H:%M')}, load average "
              f"{load_before:.1f} (before); one fresh process per robot, one thread; the "
              "process's CPU time up to the end of `fit_robot` (imports, loading the meshes, "
-             "the fit with its own checks) and its peak memory; coverage is the smallest "
-             "over the links (the fit's 10,000 samples / 20,000 fresh ones), overshoot the "
+             "the fit with its own checks) and its peak memory over the same span; "
+             "coverage is the smallest over the links (the fit's 10,000 samples / 20,000 "
+             "fresh ones), overshoot the "
              "largest (the fit's 200 points per sphere / 1,000 fresh ones), on the URDF's "
              "collision meshes.\n\n"
              "| robot | triangles | links | spheres | CPU | peak memory | coverage | "

@@ -1,13 +1,12 @@
 """Spheres that cover a robot's collision geometry, link by link.
 
 For each link, the URDF's collision geometry (meshes and primitives, loaded
-through Pinocchio's geometry model and queried with coal) is sampled on its
-surface (area-weighted), and a grid of candidate centres inside it is scored:
-a centre at depth ``d`` below the surface (coal's distance to it) gets the
-radius ``d + overshoot``, so the sphere reaches at most ``overshoot`` past the
-surface it is nearest to. A greedy set cover then takes, one at a time, the
-candidate that covers the most surface samples not yet covered, until the
-requested fraction is covered.
+through Pinocchio's geometry model) is sampled on its surface (area-weighted),
+and candidate centres are scored: a grid inside each piece, and points on and
+under the surface. A centre at depth ``d`` below the surface gets the radius
+``d + overshoot``, so the sphere reaches at most ``overshoot`` past the geometry.
+A greedy set cover then takes, one at a time, the candidate that covers the most
+surface samples not yet covered, until the requested fraction is covered.
 
 ``fit_robot`` reports, per link, the fraction of a fresh set of 10,000 surface
 samples inside the spheres and the largest overshoot, measured: points on
@@ -15,17 +14,19 @@ each sphere's surface that lie outside the link's geometry, and their
 distance to it.
 
 Time and memory grow with the triangles and the points, never with their product. The
-inside test (ray parity) indexes each mesh once per ray direction: in the plane across
-the ray, the triangles are binned into a grid, and a point meets only the triangles of
-its cell. Depths and distances are coal's BVH queries. Every figure is measured on the
-geometry the URDF gives, nothing is simplified (benchmarks/bench_spheres.py: every arm
-of example-robot-data, up to the SO-101's 399,000 triangles).
+inside test (the nonzero winding rule along rays) indexes each mesh once per ray
+direction: in the plane across the ray, the triangles are binned into a grid, and a
+point meets only the triangles of its cell. Distances to meshes are coal's BVH
+queries, to primitives written out. Every figure is measured on the geometry the URDF
+gives, nothing is simplified (benchmarks/bench_spheres.py: every arm of
+example-robot-data, up to the SO-101's 399,000 triangles; docs/geometry.md).
 """
 
 from __future__ import annotations
 
 import heapq
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -42,8 +43,8 @@ class Piece:
 
     V: np.ndarray  # (n, 3)
     F: np.ndarray  # (m, 3) vertex indices
-    shape: object  # coal geometry, in the link frame through ``transform``
-    transform: object  # coal.Transform3s: piece frame -> link frame
+    shape: Any  # coal geometry, in the link frame through ``transform``
+    transform: Any  # coal.Transform3s: piece frame -> link frame
     rays: list | None = None  # the inside test's index, one per ray (built when first used)
 
     def area(self) -> np.ndarray:
@@ -314,7 +315,8 @@ def _candidates(pieces: list[Piece], per_axis: int, rng, step: float,
     """Points inside the link's geometry, and their depth in the piece holding them: a
     grid, and around its deepest third a few random points within half a cell (the
     medial axis seldom lies on a grid line; a point closer to a centre than that centre's
-    depth is inside the same piece, so no inside test is needed for them)."""
+    depth is inside the same piece, so no inside test is needed for them); and points
+    on and under the surface (``_surface_candidates``)."""
     centres, depths = [], []
     for piece in pieces:
         lo, hi = piece.V.min(0), piece.V.max(0)
@@ -493,7 +495,8 @@ def _prune(S: np.ndarray, C: np.ndarray, R: np.ndarray, chosen: list[int],
     return [c for c, kept in zip(chosen, keep, strict=True) if kept]
 
 
-MAX_ROUNDS = 8  # fits that leave out the spheres reaching too far, then fit again
+MAX_ROUNDS = 4  # fits that leave out the spheres reaching too far, then fit again
+FILLS = 4  # gap fills of a fit, each on new samples
 FIT_SAMPLES = (4000, 200_000)  # surface samples the cover is chosen on, fewest and most
 SAMPLES_PER_DISC = 10  # of them per disc a sphere on the surface covers (radius ~overshoot)
 
@@ -515,37 +518,46 @@ def fit_link(link: str, pieces: list[Piece], rng, overshoot: float = DEFAULT_OVE
     samples find it too); the overshoot of each chosen sphere on 200 points of its
     surface. A sphere found to reach too far (its centre outside a mesh that is not
     closed, where the inside test cannot be trusted) is left out of the candidates and
-    the link is fitted again, up to MAX_ROUNDS times."""
+    the link is fitted again; the last of MAX_ROUNDS fits takes only spheres measured
+    within the bound and those centred on the surface, which cannot reach past it."""
     discs = _discs(pieces, overshoot)
     C, depth = _candidates(pieces, per_axis, rng, overshoot, discs)
     R = depth + 0.95 * overshoot  # a margin under the limit for the measured overshoot
-    S = sample_surface(pieces, int(np.clip(SAMPLES_PER_DISC * discs, *FIT_SAMPLES)), rng)
-    check = sample_surface(pieces, 10_000, rng)
+    fit_samples = int(np.clip(SAMPLES_PER_DISC * discs, *FIT_SAMPLES))
+    S = sample_surface(pieces, fit_samples, rng)
+    check = sample_surface(pieces, max(10_000, fit_samples), rng)
     target = min(1.0, coverage + 0.25 * (1 - coverage))  # fresh samples vary by ~0.1 %
     margin = 3.0 * np.sqrt(coverage * (1.0 - coverage) / len(check))
     allowed = np.ones(len(C), bool)
+    reach = np.full(len(C), np.nan)  # measured, of the candidates chosen so far
     chosen = np.zeros(0, int)
-    reach = np.zeros(0)
-    for _ in range(MAX_ROUNDS):
+    for round in range(MAX_ROUNDS):
+        if round == MAX_ROUNDS - 1:  # spheres measured within the bound, or on the surface
+            allowed &= (reach <= overshoot) | (depth == 0)
         idx = np.flatnonzero(allowed)
         if not len(idx):
             break
         chosen = idx[_prune(S, C[idx], R[idx], _greedy(S, C[idx], R[idx], target), target)]
-        inside = _covers(check, C[chosen], R[chosen]).any(1) if len(chosen) else \
-            np.zeros(len(check), bool)
-        if inside.mean() < coverage + margin:  # fill the gaps the subsample missed
+        for _fill in range(FILLS):  # fill the gaps that fresh samples find, judged afresh
+            inside = _covers(check, C[chosen], R[chosen]).any(1) if len(chosen) else \
+                np.zeros(len(check), bool)
+            if inside.mean() >= coverage + margin:
+                break
             gaps = check[~inside]  # the greedy needs only the samples not yet covered
             need = np.ceil((coverage + 2.0 * margin) * len(check)) - inside.sum()
             more = idx[_greedy(gaps, C[idx], R[idx], min(1.0, need / len(gaps)))]
             chosen = np.concatenate([chosen, more])
-        reach = sphere_overshoots(C[chosen], R[chosen], pieces, rng)
-        too_far = reach > overshoot
-        if not too_far.any():
+            check = sample_surface(pieces, len(check), rng)
+        fresh = chosen[np.isnan(reach[chosen])]
+        reach[fresh] = sphere_overshoots(C[fresh], R[fresh], pieces, rng)
+        too_far = chosen[reach[chosen] > overshoot]
+        if not len(too_far):
             break
-        allowed[chosen[too_far]] = False
+        allowed[too_far] = False
+    chosen = chosen[~(reach[chosen] > overshoot)]  # none after the last round but by chance
     fit = LinkFit(link, [(C[i], float(R[i])) for i in chosen])
     fit.coverage = coverage_of(fit, sample_surface(pieces, 10_000, rng))
-    fit.overshoot = float(reach.max()) if len(reach) else 0.0
+    fit.overshoot = float(reach[chosen].max()) if len(chosen) else 0.0
     fit.triangles = sum(len(p.F) for p in pieces)
     return fit
 
@@ -558,12 +570,20 @@ def coverage_of(fit: LinkFit, S: np.ndarray) -> float:
     return float(_covers(S, C, R).any(1).mean())
 
 
+OVERSHOOT_POINTS = 50_000  # sphere surface points measured at once
+
+
 def sphere_overshoots(C: np.ndarray, R: np.ndarray, pieces: list[Piece], rng,
                       per_sphere: int = 200) -> np.ndarray:
     """For each sphere, the largest distance from a point of its surface (``per_sphere``
     random points) outside every piece to the link's geometry (m; 0 when none is)."""
     if not len(C):
         return np.zeros(0)
+    block = max(1, OVERSHOOT_POINTS // per_sphere)
+    if len(C) > block:  # a block of spheres at a time bounds the inside test's memory
+        return np.concatenate([sphere_overshoots(C[s:s + block], R[s:s + block], pieces,
+                                                 rng, per_sphere)
+                               for s in range(0, len(C), block)])
     u = rng.normal(size=(len(C), per_sphere, 3))
     P = (C[:, None] + R[:, None, None] * u / np.linalg.norm(u, axis=2, keepdims=True))
     P = P.reshape(-1, 3)
