@@ -206,3 +206,29 @@ def test_an_unknown_frame_points_to_the_robot_command(planar):
     proc = cli(["validate", "u.yaml"], planar)
     assert_refused(proc, "unknown frame 'lnk3'; known: ")
     assert "did you mean 'link3'?" in proc.stderr and "`treespec robot <robot>`" in proc.stderr
+
+
+def test_robots_folder_found_with_and_without_the_usual_layout(monkeypatch):
+    """Where the wheels put example-robot-data, and, when that folder is not there, from
+    the package's file list: the same folder, holding the Panda's URDF."""
+    import importlib.metadata
+
+    from treespec.tree import robot
+
+    robot.robots_dir.cache_clear()
+    usual = robot.robots_dir()
+    assert (usual / "panda_description" / "urdf" / "panda.urdf").is_file()
+    dist = importlib.metadata.distribution("example-robot-data")
+
+    class Elsewhere:
+        files = dist.files
+
+        def locate_file(self, path):
+            return "/nonexistent/" + str(path)
+
+    monkeypatch.setattr(importlib.metadata, "distribution", lambda name: Elsewhere())
+    robot.robots_dir.cache_clear()
+    try:
+        assert robot.robots_dir() == usual
+    finally:
+        robot.robots_dir.cache_clear()

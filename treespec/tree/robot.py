@@ -58,8 +58,14 @@ _FLOATING = {"JointModelFreeFlyer", "JointModelPlanar", "JointModelSpherical",
 
 @cache
 def robots_dir() -> Path:
-    """The ``robots/`` folder of the installed example-robot-data package."""
-    for f in importlib.metadata.files("example-robot-data") or []:
+    """The ``robots/`` folder of the installed example-robot-data package: where its
+    wheels put it, else found in the package's file list (reading that list is most of
+    the time ``treespec validate`` spends on a robot by name)."""
+    dist = importlib.metadata.distribution("example-robot-data")
+    usual = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
+    if (usual / "panda_description" / "urdf" / "panda.urdf").is_file():
+        return usual
+    for f in dist.files or []:
         if str(f).endswith("panda_description/urdf/panda.urdf"):
             return Path(str(f.locate())).parents[2]
     raise RobotError("example-robot-data is installed without its URDF files")
