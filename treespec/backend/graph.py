@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from ..tree.build import Tree
 
@@ -76,8 +77,9 @@ def kinematics_function(tree: Tree, frames: list[str], extra=()) -> ca.Function:
     return ca.Function(f"{tree.name}_kin", [q, P], outs, SX_OPTS)
 
 
-def resolve(M: ca.SX, p: ca.SX, eps: float) -> ca.SX:
-    """qd = (M_r + eps_r I)^-1 p_r, not finite wherever M_r or p_r is not.
+def resolve(M: ca.SX, p: ca.SX, eps: float, vmax: np.ndarray | None = None) -> ca.SX:
+    """qd = (M_r + eps_r I)^-1 p_r, bounded by ``vmax`` (:func:`bound_velocity`), not
+    finite wherever M_r or p_r is not.
 
     A formula outside its domain (log(0) in an expression map) gives an infinite
     metric, whose solve is a finite qd of 0: that would be a silent wrong answer. The
@@ -87,15 +89,37 @@ def resolve(M: ca.SX, p: ca.SX, eps: float) -> ca.SX:
     d = M.shape[0]
     qd = cholesky_solve(M + eps * ca.SX.eye(d), p)
     finite = ca.sum1(ca.sum2(ca.fabs(M))) + ca.sum1(ca.fabs(p)) < ca.inf
-    return qd / finite
+    return bound_velocity(qd / finite, vmax)
+
+
+def bound_velocity(qd, vmax: np.ndarray | None):
+    """qd / max(1, max_i |qd_i| / vmax_i): the whole velocity scaled by one positive
+    factor until every joint is within its limit (joints with an infinite limit take no
+    part). A positive scale keeps the direction, and with it the sign of the root
+    potential's rate, so the policy stays stable; where no joint is over its limit the
+    factor is 1 and qd is the paper's resolve bit for bit. A NaN stays NaN (fmax ignores
+    it), so a non-finite policy keeps its status."""
+    if vmax is None or not np.isfinite(vmax).any():
+        return qd
+    ratios = [ca.fabs(qd[i]) * ((1 + BOUND_MARGIN) / float(v))
+              for i, v in enumerate(vmax) if np.isfinite(v)]
+    return qd / ca.fmax(1.0, ca.mmax(ca.vertcat(*ratios)))
+
+
+BOUND_MARGIN = 1e-12  # the bound's scale is this much smaller than the exact one, so that
+# the rounding of the division never leaves a joint a few ulps above its limit
+
+
+def velocity_limits(tree: Tree) -> np.ndarray | None:
+    return getattr(tree.robot, "velocity", None)
 
 
 def resolve_function(tree: Tree) -> ca.Function:
-    """SX (M_r, p_r) -> qd = (M_r + eps_r I)^-1 p_r (:func:`resolve`)."""
+    """SX (M_r, p_r) -> qd = (M_r + eps_r I)^-1 p_r, bounded (:func:`resolve`)."""
     d = tree.robot.dof
     M, p = ca.SX.sym("M", d, d), ca.SX.sym("p", d)
-    return ca.Function(f"{tree.name}_resolve", [M, p], [resolve(M, p, tree.regularization)],
-                       SX_OPTS)
+    return ca.Function(f"{tree.name}_resolve", [M, p],
+                       [resolve(M, p, tree.regularization, velocity_limits(tree))], SX_OPTS)
 
 
 def forward(tree: Tree, q: Any, P: Any) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -168,7 +192,7 @@ def build_graph(tree: Tree, fixed_only: bool = False) -> Graph:
     p, M = pull_back(tree, {k: t[:2] for k, t in terms.items()}, J_edge, tree.nodes, sym)
     M_r, p_r = M["root"], p["root"]
     if sym is ca.SX:
-        qd = resolve(M_r, p_r, tree.regularization)
+        qd = resolve(M_r, p_r, tree.regularization, velocity_limits(tree))
     else:
         qd = resolve_function(tree)(M_r, p_r)
     phi = sum((t[2] for t in terms.values()), sym(0))

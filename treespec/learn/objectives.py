@@ -17,8 +17,11 @@ from .data import TrainingData
 
 
 def policy_velocity(modules: dict[str, nn.Module], data: TrainingData, eps: float,
-                    traces: list | None = None, latents: dict | None = None) -> torch.Tensor:
-    """qd = (M_fixed + sum_k J_k^T M_k J_k + eps I)^-1 (p_fixed + sum_k J_k^T p_k), (B, d).
+                    traces: list | None = None, latents: dict | None = None,
+                    vmax=None) -> torch.Tensor:
+    """qd = (M_fixed + sum_k J_k^T M_k J_k + eps I)^-1 (p_fixed + sum_k J_k^T p_k), (B, d),
+    bounded by the velocity limits ``vmax`` (d,) as the compiled policy bounds it
+    (:func:`bound_velocity`).
 
     ``traces``, if given, receives tr(J_k^T M_k J_k) / tr(M_fixed) per learned leaf (B,):
     how much of the root metric each learned leaf holds against the hand-designed ones;
@@ -47,7 +50,21 @@ def policy_velocity(modules: dict[str, nn.Module], data: TrainingData, eps: floa
     scale = torch.diagonal(M, dim1=-2, dim2=-1).abs().mean(-1) * (info > 0)
     M = M + 1e-10 * scale[:, None, None] * torch.eye(d, dtype=M.dtype, device=M.device)
     L, _ = torch.linalg.cholesky_ex(M)  # still singular: NaN, and train() reports it
-    return torch.cholesky_solve(p[:, :, None], L)[:, :, 0]
+    return bound_velocity(torch.cholesky_solve(p[:, :, None], L)[:, :, 0], vmax)
+
+
+def bound_velocity(qd: torch.Tensor, vmax) -> torch.Tensor:
+    """qd / max(1, max_i |qd_i| / vmax_i) per state (backend.graph.bound_velocity: one
+    positive scale, joints with an infinite limit take no part); ``vmax`` None or all
+    infinite: qd unchanged."""
+    if vmax is None:
+        return qd
+    v = torch.as_tensor(vmax, dtype=qd.dtype, device=qd.device)
+    finite = torch.isfinite(v)
+    if not bool(finite.any()):
+        return qd
+    ratio = (qd[:, finite].abs() * ((1 + 1e-12) / v[finite])).amax(-1)  # graph.BOUND_MARGIN
+    return qd / torch.clamp(ratio, min=1.0)[:, None]
 
 
 def task_error(data: TrainingData, k: str, dq: torch.Tensor) -> torch.Tensor:
@@ -56,12 +73,13 @@ def task_error(data: TrainingData, k: str, dq: torch.Tensor) -> torch.Tensor:
 
 
 def end_to_end_loss(modules, data: TrainingData, eps: float, lam: dict[str, float],
-                    metric_penalty: float = 0.0):
+                    metric_penalty: float = 0.0, vmax=None):
     """Eq. 12, plus ``metric_penalty`` x S x sum_k mean(tr(J_k^T M_k J_k) / tr(M_fixed)),
     S = sum_k lambda_k mean |J_k qd_demo|^2 the demonstrations' own task speed (so the
     penalty is in the loss's units and the factor dimensionless)."""
     traces: list = []
-    dq = data.qd - policy_velocity(modules, data, eps, traces if metric_penalty else None)
+    dq = data.qd - policy_velocity(modules, data, eps, traces if metric_penalty else None,
+                                   vmax=vmax)
     loss = sum(lam[k] * task_error(data, k, dq).mean() for k in modules)
     if metric_penalty:
         with torch.no_grad():

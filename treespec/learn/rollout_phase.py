@@ -139,8 +139,10 @@ class PolicyVelocity:
     which depend on the weights only: a rollout computes them once for all its steps and
     passes them to each call (the goal's pass through the chain was about 8% of a step)."""
 
-    def __init__(self, modules, nodes: dict[str, AffineNode], goals: dict, eps: float):
+    def __init__(self, modules, nodes: dict[str, AffineNode], goals: dict, eps: float,
+                 vmax=None):
         self.modules, self.nodes, self.goals, self.eps = modules, nodes, goals, eps
+        self.vmax = vmax
 
     def latents(self) -> dict:
         return {k: m.goal_latent(self.goals[k]) for k, m in self.modules.items()}
@@ -152,17 +154,17 @@ class PolicyVelocity:
         J = {k: node.A.expand(B, *node.A.shape) for k, node in self.nodes.items()}
         state = TrainingData(q, zeros, torch.zeros(B, d, d, dtype=q.dtype, device=q.device),
                              zeros, z, J, self.goals, np.zeros(0))
-        return policy_velocity(self.modules, state, self.eps, latents=latents)
+        return policy_velocity(self.modules, state, self.eps, latents=latents, vmax=self.vmax)
 
 
 def velocity_function(modules, nodes: dict[str, AffineNode], goals: dict,
-                      eps: float) -> PolicyVelocity:
+                      eps: float, vmax=None) -> PolicyVelocity:
     """The whole policy's velocity (:class:`PolicyVelocity`) of ``modules``, the node maps
     converted to the modules' dtype (:func:`check_tree` computes them in float64; a float32
     training's modules run in float32)."""
     dtype = next(next(iter(modules.values())).parameters()).dtype
     nodes = {k: AffineNode(n.A.to(dtype), n.c.to(dtype)) for k, n in nodes.items()}
-    return PolicyVelocity(modules, nodes, goals, eps)
+    return PolicyVelocity(modules, nodes, goals, eps, vmax)
 
 
 def window_loss(step, w: Windows, latents: dict | None = None) -> torch.Tensor:

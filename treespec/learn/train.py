@@ -175,7 +175,8 @@ def _objective(config, tree, modules, mlp, penalty: bool = True):
         return lambda data: joint_space_loss(mlp, data)
     if config.mode == "end_to_end":
         rho = config.metric_penalty if penalty else 0.0
-        return lambda data: end_to_end_loss(modules, data, eps, lam, rho)
+        vmax = tree.robot.velocity
+        return lambda data: end_to_end_loss(modules, data, eps, lam, rho, vmax)
     return lambda data: independent_loss(modules, data, eps, lam)
 
 
@@ -496,7 +497,8 @@ def _rollout_error(tree, data, nodes, weights: Weights) -> float | None:
     except TreespecError:
         return None
     velocity = rollout_phase.velocity_function(_modules(tree, weights, nodes, data),
-                                               nodes, data.goals, tree.regularization)
+                                               nodes, data.goals, tree.regularization,
+                                               tree.robot.velocity)
     with np.errstate(all="ignore"):
         error = rollout_phase.rollout_error(velocity, windows)
     return error if np.isfinite(error) else float("inf")
@@ -519,7 +521,8 @@ def _rollout_phase(config, tree, data, rollout, best_state: Weights, state: _Sta
     nodes, windows = rollout
     modules = _modules(tree, best_state, nodes, data)
     params = [p for m in modules.values() for p in m.parameters() if p.requires_grad]
-    velocity = rollout_phase.velocity_function(modules, nodes, data.goals, tree.regularization)
+    velocity = rollout_phase.velocity_function(modules, nodes, data.goals, tree.regularization,
+                                               tree.robot.velocity)
     best, history = rollout_phase.run(
         params, velocity, windows, config.rollout_iterations, config.rollout_lr,
         config.compile, lambda: _weights_file(tree, config, modules, None, state),

@@ -163,6 +163,22 @@ class Policy:
                                 "Parameters object: update the object instead")
         return prepared._vector[:self.params.size]
 
+    @property
+    def command_limits(self) -> dict[str, np.ndarray]:
+        """The robot's command limits, per joint (``velocity`` bounds the policy;
+        ``acceleration`` and ``jerk`` are the rate-limited step's); inf: unbounded."""
+        robot = self._tree.robot
+        return {k: np.full(self.dof, np.inf) if getattr(robot, k, None) is None
+                else np.array(getattr(robot, k), float)
+                for k in ("velocity", "acceleration", "jerk")}
+
+    def step(self, rate: float = 1000.0, limited: bool = True):
+        """A :class:`~treespec.policy.limiter.PolicyStep`: this policy behind the rate
+        limiter at ``rate`` Hz (``limited`` False: the policy's command as it is)."""
+        from .limiter import PolicyStep
+
+        return PolicyStep(self, rate, limited)
+
     def _as_q(self, q) -> np.ndarray:
         """q as a float array of shape (dof,), or a TreespecError saying what it is."""
         arr = real_array(q, f"q ({self.dof} joints: {', '.join(self.joint_names)})")

@@ -51,12 +51,30 @@ LimitValue = Annotated[float, AllowInfNan(True)]  # +-inf: unbounded; NaN refuse
 
 
 # --------------------------------------------------------------------- robot
+PerJoint = Annotated[float, AllowInfNan(True)] | list[Annotated[float, AllowInfNan(True)]]
+
+
+class CommandLimits(Model):
+    """What the robot's joint velocity interface accepts: the policy's velocity is bounded
+    by ``velocity``, and the rate-limited step keeps its commands within all three."""
+
+    velocity: PerJoint | None = Field(None, description="rad/s (m/s for prisms), a value or "
+                                      "one per active joint; default: the URDF's <limit "
+                                      "velocity> (none for a point system); .inf: unbounded")
+    acceleration: PerJoint | None = Field(None, description="rad/s^2 between ticks of the "
+                                          "rate-limited step, a value or one per joint")
+    jerk: PerJoint | None = Field(None, description="rad/s^3 between ticks of the "
+                                  "rate-limited step, a value or one per joint")
+
+
 class UrdfRobotSpec(Model):
     """A fixed-base robot from a URDF file or an example-robot-data name."""
 
     urdf: str = Field(description="path relative to the spec file, or a robot name ('panda')")
     joints: list[str] | None = Field(None, description="active joints in order; default: all")
     locked: dict[str, float] = Field(default_factory=dict, description="locked joints and values")
+    limits: CommandLimits = Field(default_factory=CommandLimits,
+                                  description="command limits of the joint velocity interface")
 
 
 class PointRobotSpec(Model):
@@ -68,6 +86,8 @@ class PointRobotSpec(Model):
                                            "dof; -.inf for unbounded")
     upper: list[LimitValue] | None = Field(None, description="optional upper limits, one per "
                                            "dof; .inf for unbounded")
+    limits: CommandLimits = Field(default_factory=CommandLimits,
+                                  description="command limits (velocity bounds the policy)")
 
 
 def _robot_kind(value) -> str | None:

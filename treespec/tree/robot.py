@@ -103,7 +103,8 @@ class Robot:
     """A fixed-base kinematic tree with active and locked joints.
 
     ``q`` (shape (dof,)) lists the active joints in ``joint_names`` order;
-    ``lower``/``upper`` are their limits (inf where unbounded).
+    ``lower``/``upper`` are their limits (inf where unbounded); ``velocity``,
+    ``acceleration`` and ``jerk`` the command limits (inf where unbounded).
     """
 
     name: str
@@ -113,6 +114,9 @@ class Robot:
     model: Any = None  # pinocchio.Model (no type stubs), None for point systems
     joints: list[Joint] = field(default_factory=list)
     urdf_path: Path | None = None
+    velocity: np.ndarray | None = None  # set by build_robot: (dof,), inf where unbounded
+    acceleration: np.ndarray | None = None
+    jerk: np.ndarray | None = None
 
     @property
     def dof(self) -> int:
@@ -511,9 +515,46 @@ def build_point_robot(spec: PointRobotSpec, smap: SourceMap) -> Robot:
     return Robot(f"point{n}", [f"q{i}" for i in range(n)], lower, upper)
 
 
+def command_limits(robot: Robot, spec: UrdfRobotSpec | PointRobotSpec,
+                   smap: SourceMap) -> None:
+    """The robot section's ``limits`` per active joint, checked: positive, not NaN, a
+    value or one per joint; velocity defaults to the URDF's (0 there, which URDF files
+    use for "not given", counts as unbounded)."""
+    n = robot.dof
+    urdf_velocity = np.full(n, np.inf)
+    if robot.model is not None:
+        for j in robot.joints:
+            if j.index is not None:
+                v = float(robot.model.velocityLimit[robot.model.joints[j.pin_id].idx_v])
+                urdf_velocity[j.index] = v if v > 0 else np.inf
+    for key in ("velocity", "acceleration", "jerk"):
+        given = getattr(spec.limits, key)
+        if given is None:
+            value = urdf_velocity if key == "velocity" else np.full(n, np.inf)
+        else:
+            value = np.asarray(given, float)
+            if value.ndim == 0:
+                value = np.full(n, float(value))
+            if value.shape != (n,):
+                raise SpecError(smap.issue(("robot", "limits", key), f"expected a value or "
+                                           f"{n} (one per active joint: "
+                                           f"{', '.join(robot.joint_names)}), found "
+                                           f"{value.size}"))
+            bad = ~(value > 0)  # NaN too
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise SpecError(smap.issue(("robot", "limits", key), f"{key} limit of "
+                                           f"{robot.joint_names[i]} is {value[i]}; limits "
+                                           "must be positive (.inf: unbounded)"))
+        setattr(robot, key, value)
+
+
 def build_robot(spec: UrdfRobotSpec | PointRobotSpec, base_dir: Path, smap: SourceMap,
                 urdf: Path | None = None) -> Robot:
     """The spec's robot; ``urdf`` replaces the file it names (a saved policy's copy)."""
     if isinstance(spec, PointRobotSpec):
-        return build_point_robot(spec, smap)
-    return build_urdf_robot(spec, base_dir, smap, urdf)
+        robot = build_point_robot(spec, smap)
+    else:
+        robot = build_urdf_robot(spec, base_dir, smap, urdf)
+    command_limits(robot, spec, smap)
+    return robot

@@ -1,0 +1,97 @@
+"""The rate limiter and the bounded policy: every limit at every tick, recomputed from
+the command stream itself (not from the limiter's state), and convergence."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from treespec.errors import TreespecError
+from treespec.policy.limiter import RateLimiter, ramp
+
+# the Panda's limits as libfranka publishes them
+VMAX = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+AMAX = np.array([15, 7.5, 10, 12.5, 15, 20, 20], float)
+JMAX = np.array([7500, 3750, 5000, 6250, 7500, 10000, 10000], float)
+RATE = 1000.0
+TOL = 1e-9  # relative: rounding of the last bits
+
+
+def _run(limiter, v0, desired):
+    limiter.reset(v0)
+    return np.array([limiter(d) for d in desired])
+
+
+def _violations(cmds, v0, vmax=VMAX, amax=AMAX, jmax=JMAX, dt=1 / RATE):
+    """(velocity, acceleration, jerk) ticks over the limits, from the commands alone."""
+    v = np.concatenate([np.asarray(v0, float)[None], cmds])
+    a = np.diff(v, axis=0) / dt
+    j = np.diff(np.concatenate([np.zeros((1, v.shape[1])), a]), axis=0) / dt
+    return (int((np.abs(cmds) > vmax * (1 + TOL)).any(1).sum()),
+            int((np.abs(a) > amax * (1 + TOL)).any(1).sum()),
+            int((np.abs(j) > jmax * (1 + TOL)).any(1).sum()))
+
+
+def test_ramp_is_the_largest_acceleration_that_brakes_in_time(rng):
+    """Brute force: ramping a down by delta a tick (while positive) adds at most dist,
+    and a slightly larger start adds more."""
+    dt = 1e-3
+    for _ in range(300):
+        delta, dist = rng.uniform(0.1, 20), rng.uniform(1e-6, 2)
+        a = float(ramp(np.array(dist), np.array(delta), dt))
+
+        def gain(a0):
+            terms = a0 - delta * np.arange(int(a0 / delta) + 2)
+            return dt * terms[terms > 0].sum()
+        assert gain(a) <= dist * (1 + 1e-12) and gain(a * (1 + 1e-6) + 1e-9) > dist
+    assert float(ramp(np.array(0.5), np.array(np.inf), dt)) == 0.5 / dt
+    assert float(ramp(np.array(-1.0), np.array(3.0), dt)) == 0.0
+
+
+@pytest.mark.parametrize("case", ["step", "reversal", "random", "moving_start"])
+def test_every_limit_holds_at_every_tick_and_the_command_is_reached(case, rng):
+    limiter = RateLimiter(VMAX, AMAX, JMAX, RATE)
+    n = 3000
+    v0 = np.zeros(7)
+    if case == "step":  # from rest, the full velocity at once
+        desired = np.tile(VMAX, (n, 1))
+    elif case == "reversal":  # full speed one way, then the other
+        v0 = VMAX.copy()
+        desired = np.tile(-VMAX, (n, 1))
+    elif case == "random":  # a new random command every 20 ticks, some far past the limit
+        desired = np.repeat(rng.uniform(-2, 2, (n // 20, 7)) * VMAX, 20, axis=0)
+        desired[-500:] = 0.3 * VMAX
+    else:  # moving when it starts: the first command continues that motion
+        v0 = rng.uniform(-1, 1, 7) * VMAX
+        desired = np.tile(-0.5 * v0, (n, 1))
+    cmds = _run(limiter, v0, desired)
+    assert _violations(cmds, v0) == (0, 0, 0)
+    assert np.abs(cmds[-1] - np.clip(desired[-1], -VMAX, VMAX)).max() < 1e-12
+    if case == "moving_start":
+        assert np.abs(cmds[0] - v0).max() <= AMAX.max() / RATE * (1 + TOL)
+
+
+def test_without_the_limiter_a_step_breaks_the_limits():
+    """The same step command as the raw stream: the check above can fail."""
+    desired = np.tile(VMAX, (10, 1))
+    assert _violations(desired, np.zeros(7))[1:] == (1, 2)
+
+
+def test_a_target_that_drops_near_the_velocity_limit_is_not_overshot():
+    """Accelerating hard towards the limit, then asked to hold just below it: the
+    acceleration cannot drop at once (jerk), so the limiter must have braked in time."""
+    limiter = RateLimiter(1.0, 50.0, 200.0, RATE, dof=1)
+    desired = np.concatenate([np.full(200, 5.0), np.full(800, 0.999)])[:, None]
+    cmds = _run(limiter, np.zeros(1), desired)
+    assert _violations(cmds, np.zeros(1), np.array([1.0]), np.array([50.0]),
+                       np.array([200.0])) == (0, 0, 0)
+    assert abs(cmds[-1, 0] - 0.999) < 1e-12
+
+
+@pytest.mark.parametrize("bad", [dict(rate=0.0), dict(rate=float("nan")), dict(rate="fast"),
+                                 dict(velocity=-1.0), dict(acceleration=0.0),
+                                 dict(jerk=float("nan"))])
+def test_bad_limits_and_rates_are_refused(bad):
+    args = dict(velocity=1.0, acceleration=1.0, jerk=1.0, rate=100.0) | bad
+    with pytest.raises(TreespecError, match="rate|limits must be positive"):
+        RateLimiter(args["velocity"], args["acceleration"], args["jerk"], args["rate"], 2)
