@@ -40,7 +40,7 @@ def test_ramp_is_the_largest_acceleration_that_brakes_in_time(rng):
         delta, dist = rng.uniform(0.1, 20), rng.uniform(1e-6, 2)
         a = float(ramp(np.array(dist), np.array(delta), dt))
 
-        def gain(a0):
+        def gain(a0, delta=delta):
             terms = a0 - delta * np.arange(int(a0 / delta) + 2)
             return dt * terms[terms > 0].sum()
         assert gain(a) <= dist * (1 + 1e-12) and gain(a * (1 + 1e-6) + 1e-9) > dist
@@ -95,3 +95,94 @@ def test_bad_limits_and_rates_are_refused(bad):
     args = dict(velocity=1.0, acceleration=1.0, jerk=1.0, rate=100.0) | bad
     with pytest.raises(TreespecError, match="rate|limits must be positive"):
         RateLimiter(args["velocity"], args["acceleration"], args["jerk"], args["rate"], 2)
+
+
+STEP_SPEC = """treespec: 1
+name: steps
+robot: {dof: 3, lower: [-2, -2, -2], upper: [2, 2, 2],
+        limits: {velocity: [1.0, 0.5, .inf], acceleration: [5.0, 3.0, 8.0], jerk: 200.0}}
+parameters:
+  goal: [1.5, -1.0, 0.5]
+leaves:
+  to_goal: {node: root, type: attractor, goal: $goal, gain: 40.0}
+  limits: {node: root, type: joint_limits}
+"""
+
+
+def _exported_step(tmp_path, policy):
+    import ctypes
+    import shutil
+    import subprocess
+
+    from treespec.backend.codegen import STRICT_FLAGS
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    policy.export_c(tmp_path / "c")
+    lib = tmp_path / "libsteps.so"
+    subprocess.run([cc, *STRICT_FLAGS, "-fPIC", "-shared", "-o", str(lib),
+                    str(tmp_path / "c" / "steps.c"), "-lm"], check=True)
+    c = ctypes.CDLL(str(lib))
+    for f in ("steps_step_state_size", "steps_workspace_size"):
+        getattr(c, f).restype = ctypes.c_ulong
+    c.steps_step_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double]
+    c.steps_step.argtypes = [ctypes.c_void_p] * 5
+    return c, ctypes.create_string_buffer(c.steps_step_state_size()), \
+        ctypes.create_string_buffer(c.steps_workspace_size())
+
+
+def test_the_c_step_gives_the_python_steps_commands(tmp_path):
+    """10,000 ticks at 1 kHz of a policy that asks for more than its limits allow (a
+    stiff attractor), the goal moved every 2,000 ticks: the exported C step and
+    PolicyStep agree to 1e-12 on every command, and the stream keeps every limit."""
+    import ctypes
+
+    from treespec.policy.compiled import compile_policy
+    from treespec.spec import load_spec_text
+    from treespec.tree.build import build_tree
+
+    policy = compile_policy(build_tree(load_spec_text(STEP_SPEC)), native=False)
+    v0 = np.array([0.2, -0.1, 0.0])
+    # the raw first command is a step of tens of times the acceleration limit
+    assert (np.abs(policy(np.zeros(3)) - v0) * 1000.0 > 10 * np.array([5, 3, 8])).any()
+    c, state, ws = _exported_step(tmp_path, policy)
+    step = policy.step(1000.0)
+    step.reset(v0)
+    assert c.steps_step_init(ctypes.addressof(state), v0.ctypes.data, 1000.0) == 0
+    q, cmds, worst = np.zeros(3), [], 0.0
+    goals = np.random.default_rng(4).uniform(-0.4, 0.4, (5, 3))
+    params = np.zeros(3)
+    out = np.zeros(3)
+    for k in range(10_000):
+        params[:] = goals[k // 2000]
+        py = step(q, goal=params)
+        rc = c.steps_step(q.ctypes.data, params.ctypes.data, ctypes.addressof(state),
+                          out.ctypes.data, ctypes.addressof(ws))
+        assert rc == 0 and step.status == 0
+        worst = max(worst, float(np.abs(out - py).max()))
+        cmds.append(py)
+        q = q + py / 1000.0
+    assert worst <= 1e-12, worst
+    cmds = np.array(cmds)
+    inf = np.inf
+    assert _violations(cmds, v0, np.array([1.0, 0.5, inf]), np.array([5.0, 3.0, 8.0]),
+                       np.full(3, 200.0)) == (0, 0, 0)
+    assert np.abs(q - goals[-1]).max() < 1e-3  # it gets there
+
+
+def test_a_failing_policy_brings_the_step_to_rest(tmp_path):
+    """NaN in q: the policy's status 1 on both sides, and the command ramps to 0 within
+    the limits instead of jumping."""
+    from treespec.policy.compiled import compile_policy
+    from treespec.spec import load_spec_text
+    from treespec.tree.build import build_tree
+
+    policy = compile_policy(build_tree(load_spec_text(STEP_SPEC)), native=False)
+    step = policy.step(1000.0)
+    step.reset(np.array([0.9, 0.4, 1.0]))
+    cmds = np.array([step(np.array([np.nan, 0.0, 0.0])) for _ in range(2000)])
+    assert step.status == 1
+    assert _violations(cmds, np.array([0.9, 0.4, 1.0]), np.array([1.0, 0.5, np.inf]),
+                       np.array([5.0, 3.0, 8.0]), np.full(3, 200.0)) == (0, 0, 0)
+    assert np.abs(cmds[-1]).max() == 0.0 and np.abs(cmds[0]).max() > 0.3

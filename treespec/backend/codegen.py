@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from ..errors import ExportError
 from ..files import OutputFolder
@@ -207,7 +208,14 @@ def _header_layout(name: str, policy, sizes: dict) -> dict[str, CText]:
         "WEIGHTS": comment(describe_weights(policy.manifest.get("weights"))),
         "DEFAULTS": numbers(policy.params.defaults),
         "STATE": code(STATE_CACHED if _has_goal_cache(policy) else STATE_NONE),
+        **{key: _limits_c(policy.command_limits[what]) for key, what in
+           (("VMAX", "velocity"), ("AMAX", "acceleration"), ("JMAX", "jerk"))},
     }
+
+
+def _limits_c(values) -> CText:
+    """Command limits as C literals, HUGE_VAL (math.h) where a limit is infinite."""
+    return join(", ", [code("HUGE_VAL") if np.isinf(v) else number(float(v)) for v in values])
 
 
 STATE_NONE = """ * The functions allocate nothing, keep all scratch memory in the caller's

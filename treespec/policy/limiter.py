@@ -111,11 +111,14 @@ class PolicyStep:
     ``reset(qd)`` before the first tick, with the measured velocity. Each call returns
     the command; ``status`` is the policy's (0 ok, 1 input, 2 result not finite): where
     it is not 0, the desired velocity is 0, so the command brings the joints to rest
-    within the limits. As the C step does."""
+    within the limits. As the C step does. ``limited`` False: every limit infinite, the
+    command is the policy's own (already within the velocity limits, see
+    backend.graph.bound_velocity)."""
 
     def __init__(self, policy, rate: float = 1000.0, limited: bool = True):
         self.policy = policy
-        limits = policy.command_limits
+        limits = policy.command_limits if limited else \
+            dict.fromkeys(("velocity", "acceleration", "jerk"), np.inf)
         self.limiter = RateLimiter(limits["velocity"], limits["acceleration"],
                                    limits["jerk"], rate, policy.dof)
         self.limited = limited
@@ -131,7 +134,4 @@ class PolicyStep:
             self.status = 0
         except NonFiniteError as exc:
             desired, self.status = np.zeros(self.policy.dof), exc.status
-        if not self.limited:
-            self.limiter.v = np.asarray(desired, float).copy()
-            return self.limiter.v.copy()
         return self.limiter(desired)
