@@ -8,6 +8,11 @@ robot:
   joints: [panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5, panda_joint6,
            panda_joint7]
   locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}
+  # what libfranka's joint velocity interface accepts (velocity: the URDF's, 2.175 and
+  # 2.61 rad/s); the policy stays within the velocity, treespec sim's step within all three
+  limits:
+    acceleration: [15, 7.5, 10, 12.5, 15, 20, 20]
+    jerk: [7500, 3750, 5000, 6250, 7500, 10000, 10000]
 include: [bodies/panda.yaml]
 root: {regularization: 0.02}
 parameters:

@@ -186,3 +186,41 @@ def test_a_failing_policy_brings_the_step_to_rest(tmp_path):
     assert _violations(cmds, np.array([0.9, 0.4, 1.0]), np.array([1.0, 0.5, np.inf]),
                        np.array([5.0, 3.0, 8.0]), np.full(3, 200.0)) == (0, 0, 0)
     assert np.abs(cmds[-1]).max() == 0.0 and np.abs(cmds[0]).max() > 0.3
+
+
+@pytest.mark.parametrize("limits, message", [
+    ("{jerk: [1, -2]}", "robot.limits.jerk: jerk limit of panda_joint2 is -2.0; limits must "
+                        "be positive"),
+    ("{acceleration: [1, 2, 3]}", "robot.limits.acceleration: expected a value or 2 (one per "
+                                  "active joint: panda_joint1, panda_joint2), found 3"),
+    ("{velocity: .nan}", "velocity limit of panda_joint1 is nan"),
+    ("{velocity: 0}", "velocity limit of panda_joint1 is 0.0"),
+    ("{velocity: fast}", "robot.limits.velocity: Input should be a valid number"),
+    ("{speed: 1}", "robot.limits.speed: unknown field 'speed'; known: velocity, "
+                    "acceleration, jerk"),
+])
+def test_bad_command_limits_are_located_errors(limits, message, tmp_path, runner):
+    from treespec.cli import cli
+
+    spec = tmp_path / "s.yaml"
+    spec.write_text("treespec: 1\nname: x\nrobot: {urdf: panda, joints: [panda_joint1, "
+                    f"panda_joint2], limits: {limits}}}\nleaves:\n  p: {{node: root, "
+                    "type: posture}\n")
+    result = runner.invoke(cli, ["validate", str(spec)])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert result.stderr.startswith(f"{spec}:3:") and message in result.stderr, result.stderr
+
+
+def test_the_policy_defaults_to_the_urdf_velocity_limits():
+    from treespec.policy.compiled import compile_policy
+    from treespec.spec import load_spec_text
+    from treespec.tree.build import build_tree
+
+    spec = ("treespec: 1\nname: x\nrobot: {urdf: panda, joints: [panda_joint1, panda_joint5]}"
+            "\nleaves:\n  p: {node: root, type: posture, gain: 1e6}\n")
+    policy = compile_policy(build_tree(load_spec_text(spec)), native=False)
+    assert policy.command_limits["velocity"].tolist() == [2.175, 2.61]
+    assert np.isinf(policy.command_limits["jerk"]).all()
+    qd = policy(np.array([1.0, 2.0]))
+    ratio = np.abs(qd) / [2.175, 2.61]
+    assert ratio.max() <= 1 and ratio.max() > 1 - 1e-9  # the posture asks for far more

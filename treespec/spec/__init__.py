@@ -106,7 +106,11 @@ def known_fields(loc: tuple) -> list[str]:
 def _pydantic_issues(exc: ValidationError, smap: SourceMap) -> list[Issue]:
     issues = []
     for err in exc.errors(include_url=False):
-        path = smap.resolve(err["loc"])
+        loc = tuple(err["loc"])
+        if len(loc) > 2 and loc[0] == "robot" and loc[1] in ("urdf", "point"):
+            loc = (loc[0], *loc[2:])  # the robot union's tag, not a key ('urdf' is one too)
+        err["loc"] = loc
+        path = smap.resolve(loc)
         msg, at_key = err["msg"], err["type"] == "extra_forbidden"
         if err["type"] == "extra_forbidden":
             name, fields = str(err["loc"][-1]), known_fields(tuple(err["loc"]))
