@@ -232,3 +232,36 @@ def test_robots_folder_found_with_and_without_the_usual_layout(monkeypatch):
         assert robot.robots_dir() == usual
     finally:
         robot.robots_dir.cache_clear()
+
+
+STIFF = ("treespec: 1\nname: stiff\nrobot: {dof: 2}\nleaves:\n  to_goal: {node: root, "
+         "type: attractor, goal: [1.0, 0.0], gain: 400.0}\n")
+
+
+@pytest.mark.parametrize("dt, method, fails", [(0.3, "euler", True), (0.002, "rk4", False)])
+def test_a_rollout_whose_potential_rises_is_reported_as_a_failure(dt, method, fails, runner,
+                                                                  tmp_path):
+    """Euler steps too long for a stiff attractor overshoot, and the potential rises
+    between steps: the summary says FAILED with where; RK4 at 2 ms does not (at 10 ms,
+    gain x dt = 4 is past its stability too)."""
+    from treespec.cli import cli
+
+    spec = tmp_path / "stiff.yaml"
+    spec.write_text(STIFF)
+    result = runner.invoke(cli, ["rollout", str(spec), "--q0", "0,0", "--dt", str(dt),
+                                 "--method", method, "--duration", "4", "-o",
+                                 str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    assert ("FAILED: the root potential rose along 1 of 1 rollouts" in result.output) == fails
+    if fails:
+        assert "at step 8" in result.output
+
+
+def test_potential_rise_rule_and_its_place_in_success():
+    from treespec.apps.metrics import Outcome
+    from treespec.apps.summary import potential_rose
+
+    assert not potential_rose([5.0, 3.0, 3.0 + 1e-7, 1.0])  # rounding, relative to 1 + |phi|
+    assert potential_rose([5.0, 3.0, 3.01, 1.0]) and potential_rose([1.0, np.nan])
+    assert Outcome(True, True, True, {}).success
+    assert not Outcome(True, True, True, {}, potential_falls=False).success

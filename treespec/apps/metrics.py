@@ -91,10 +91,12 @@ class Outcome:
     collision_free: bool
     within_limits: bool
     final_errors: dict[str, float]
+    potential_falls: bool = True  # the root potential never rose (apps.summary.potential_rose)
 
     @property
     def success(self) -> bool:
-        return self.reached and self.collision_free and self.within_limits
+        return self.reached and self.collision_free and self.within_limits and \
+            self.potential_falls
 
     def as_dict(self) -> dict:
         return {**asdict(self), "success": self.success}
@@ -122,7 +124,14 @@ def success_from(policy, tree, starts: np.ndarray, duration: float, dt: float,
     none (the joint-space baseline); default ``policy`` itself.
     """
     traj = rollout(policy, np.atleast_2d(starts), duration, dt, "rk4", **params)
-    return judge(tasks or policy, tree, traj, tolerance, checker, **params)
+    outcomes = judge(tasks or policy, tree, traj, tolerance, checker, **params)
+    if tasks is None or tasks is policy:  # a policy of the tree: its potential must fall
+        from .summary import potential_rose
+
+        for i, o in enumerate(outcomes):
+            o.potential_falls = not potential_rose(
+                [policy.potential(q, **params) for q in traj[:, i]])
+    return outcomes
 
 
 def judge(tasks, tree, traj: np.ndarray, tolerance: float, checker=None,

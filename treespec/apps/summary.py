@@ -75,7 +75,30 @@ def rollout_summary(tree, policy, traj: np.ndarray, params: dict | None = None) 
     phi = np.array([[policy.potential(q, **params) for q in traj[:, i]] for i in range(N)])
     lines.append(f"  potential {_spread(phi[:, 0])} -> {_spread(phi[:, -1])}, largest step "
                  f"increase {float(np.diff(phi, axis=1).max(initial=0.0)):.2e}")
+    rose = [i for i in range(N) if potential_rose(phi[i])]
+    if rose:
+        i = rose[0]
+        k = int(np.argmax(np.diff(phi[i])))
+        lines.append(f"  FAILED: the root potential rose along {len(rose)} of {N} rollouts "
+                     f"(start {i}: by {phi[i, k + 1] - phi[i, k]:.3g} at step {k + 1}, "
+                     f"{phi[i, k]:.4g} -> {phi[i, k + 1]:.4g}); the policy never raises it, "
+                     "so the integration did: try a smaller --dt or rk4")
     return lines
+
+
+RISE_TOLERANCE = 1e-6  # relative to 1 + |Phi(start)|: rounding, not a rise
+
+
+def potential_rose(phi) -> bool:
+    """Whether a rollout's root potential (one value per step) rose from one step to the
+    next by more than rounding: the policy never raises it (the paper's stability), so a
+    rise is the integration failing (a step too large where the metric is stiff)."""
+    phi = np.asarray(phi, float)
+    if not np.isfinite(phi).all():
+        return True
+    if len(phi) < 2:
+        return False
+    return bool((np.diff(phi) > RISE_TOLERANCE * (1.0 + np.abs(phi[:-1]))).any())
 
 
 def _mesh_check(tree, checked: np.ndarray, pvec: np.ndarray) -> list[str]:
