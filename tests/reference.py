@@ -57,6 +57,17 @@ def regularizer(z, metric=0.1):
     return np.zeros(z.size), metric * np.eye(z.size)
 
 
+def within_velocity_limits(qd, vmax):
+    """The documented bound (docs/sim.md), written out: the largest c <= 1 with
+    |c qd_i| <= vmax_i for every joint, times qd."""
+    qd = np.asarray(qd, float)
+    c = 1.0
+    for v, lim in zip(qd, vmax, strict=True):
+        if np.isfinite(lim) and abs(v) > lim:
+            c = min(c, lim / abs(v))
+    return c * qd
+
+
 def least_squares_policy(terms, dof, eps):
     """argmin_u sum_k ||v_k - J_k u||^2_{M_k} + eps ||u||^2, by a stacked lstsq.
 

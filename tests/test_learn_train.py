@@ -260,7 +260,8 @@ def test_compiled_trained_policy_equals_torch(panda):
     leaf = trained.leaves["learned_hand"]
     modules = {"learned_hand": LearnedLeafModule(leaf.spec, leaf.dim, leaf.weights)}
     with torch.no_grad():
-        qd_torch = policy_velocity(modules, data, trained.regularization).numpy()
+        qd_torch = policy_velocity(modules, data, trained.regularization,
+                                   vmax=trained.robot.velocity).numpy()
     qd = policy.batch(Q)
     assert np.abs(qd - qd_torch).max() <= 1e-10 * max(1.0, np.abs(qd).max())
     deployed = np.asarray(policy.functions["c_policy"].map(40)(Q.T, trained.params.defaults)).T

@@ -161,6 +161,7 @@ def test_panda_example_matches_pinocchio_least_squares(rng):
         terms.append((np.eye(7), *ref.joint_limits(q, robot.lower, robot.upper, 1e-3, 0.05, 0.3)))
         rest = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
         terms.append((np.eye(7), *ref.posture(q, rest, 1.0, 0.02)))
-        expected = ref.least_squares_policy(terms, 7, 0.02)
+        expected = ref.within_velocity_limits(ref.least_squares_policy(terms, 7, 0.02),
+                                              robot.velocity)
         got = policy(q)
         assert np.linalg.norm(got - expected) <= REL_TOL * np.linalg.norm(expected)

@@ -442,6 +442,71 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
         click.echo(line)
 
 
+@cli.command("sim")
+@spec_arg
+@click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@click.option("--starts", "starts", multiple=True, required=True,
+              help="a start 'q1,q2,...' (repeatable), or a .npy/.csv file of starts")
+@click.option("--duration", type=POSITIVE, default=8.0, show_default=True, help="seconds")
+@click.option("--rate", type=POSITIVE, default=1000.0, show_default=True,
+              help="control ticks per second")
+@click.option("--latency", type=Number(0, open_low=False, integer=True), default=0,
+              show_default=True, help="ticks between a command and its effect")
+@click.option("--backend", type=click.Choice(["c", "python"]), default=None,
+              help="the step function: the exported C (default where a compiler is) or the "
+                   "Python policy")
+@click.option("--no-rate-limit", "no_limit", is_flag=True,
+              help="the policy's command as it is (Python backend)")
+@click.option("--param", "params", multiple=True, help="NAME=V1,V2,... (repeatable)")
+@click.option("--tolerance", type=POSITIVE, default=0.02, show_default=True,
+              help="goal distance for success (m)")
+@click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
+              required=True)
+@click.option("--no-check-spec", "no_check", is_flag=True,
+              help="use weights trained for other learned leaves or another tree above them")
+@force_opt
+@no_learned_opt
+@reports_errors
+def sim_cmd(spec, weights, starts, duration, rate, latency, backend, no_limit, params,
+            tolerance, out, no_check, force, no_learned) -> None:
+    """Run the policy's rate-limited step in a control loop on a MuJoCo model of the robot."""
+    from .apps.evaluate import parse_params, parse_starts
+    from .apps.sim import require_mujoco, run_sim
+    from .files import check_output_folder
+
+    require_mujoco()
+    tree = _tree(spec, no_learned, weights)
+    inputs = [weights, *_files(starts)]
+    check_output_folder(out, "treespec sim", [*tree.input_files(), *inputs], force)
+    policy = tree.compile(weights=weights, check_spec=not no_check)
+    Q0 = parse_starts(list(starts), tree.robot.dof)
+    values = parse_params(list(params), tree.params)
+    if backend is None:
+        from .backend.native import compiler_command
+
+        backend = "c" if compiler_command() is not None and not no_limit else "python"
+    report = run_sim(tree, policy, Q0, duration, rate, latency, backend, not no_limit, values,
+                     out, tolerance, force, inputs)
+    v = report["violations_per_1000_ticks"]
+    click.echo(f"{len(report['runs'])} runs x {duration} s at {rate:g} Hz ({backend} step"
+               f"{', rate-limited' if not no_limit else ''}, latency {latency}); success "
+               f"{report['success_rate']:.0%}")
+    click.echo(f"  command-limit violations per 1,000 ticks: velocity {v['velocity']:.3g}, "
+               f"acceleration {v['acceleration']:.3g}, jerk {v['jerk']:.3g}")
+    for r in report["runs"]:
+        contact = max((c["depth"] for c in r["contacts"] if c["with"] == "scene"), default=0.0)
+        line = (f"  start {r['start']}: {'success' if r['success'] else 'FAILED'}; goal "
+                + ", ".join(f"{k} {e:.4f} m" for k, e in r["final_errors"].items())
+                + f"; deepest scene contact {contact * 1e3:.1f} mm; tracking error "
+                f"{r['tracking_error']:.3g} rad/s; peak torque "
+                f"{r['peak_torque_fraction']:.0%} of the limit; {r['real_time_factor']:.1f}x "
+                "real time")
+        if not r["stable"]:
+            line += f"; UNSTABLE at tick {r['unstable_at_tick']} (the log stops there)"
+        click.echo(line)
+    click.echo(f"wrote {out / 'log.npz'}, {out / 'metrics.json'}")
+
+
 @cli.command("evaluate")
 @spec_arg
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None)

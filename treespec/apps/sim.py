@@ -1,0 +1,426 @@
+"""``treespec sim``: a policy's rate-limited commands in a control loop on a MuJoCo model.
+
+The model is built from what treespec itself reads, so the simulation sees the geometry
+treespec's own collision check sees: Pinocchio's model of the URDF gives the body tree
+(one body per joint, the joint placements, axes, limits and inertias), and the URDF's
+collision geometry (meshes and primitives, as ``treespec spheres`` loads them) becomes
+inline mesh geoms; every scene object is a static geom at its parameter pose. No mesh
+file is handed to MuJoCo, so a format it cannot read never matters. MuJoCo collides
+meshes by their convex hulls: a contact is a hull's, which can only overstate one.
+
+The robot's joint controller is a gravity-compensated velocity servo per joint: a
+MuJoCo velocity actuator, force ``kv (qd_cmd - qd)`` with ``kv = KV M_ii`` (KV = 200 1/s,
+``M_ii`` the joint's diagonal of the mass matrix at the start: a 5 ms time constant),
+limited to the URDF's effort, and gravity compensation routed through the actuators
+(``gravcomp``, ``actuatorgravcomp``: it counts against the effort limit, as on a real
+arm). The actuators are integrated implicitly (MuJoCo's implicitfast), which keeps the
+loop stable however the joints couple: an explicit servo on the diagonal alone let the
+Panda's joints 1 and 3, about nearly the same axis, drive each other to their torque
+limits. Joints the spec locks are held at their value by position actuators (KP = 400
+1/s^2, KD = 40 1/s, scaled the same way). The physics steps every millisecond; the
+controller ticks at ``rate``.
+
+Each tick the step function (the C library of the exported policy through ctypes, or
+the Python :class:`~treespec.policy.limiter.PolicyStep`) gets the simulated ``q`` and
+gives the command, applied ``latency`` ticks later.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import TreespecError
+
+KV = 200.0  # 1/s, the velocity servo's gain (times the joint's mass-matrix diagonal)
+KP, KD = 400.0, 40.0  # 1/s^2, 1/s: the hold of locked joints (the same way scaled)
+TIMESTEP = 1e-3  # s, physics
+PENETRATION = 1e-3  # m: a contact deeper than this is a collision
+ROBOT_CONTYPE, ROBOT_CONAFFINITY = 1, 3  # robot geoms meet the robot and the scene
+SCENE_CONTYPE, SCENE_CONAFFINITY = 2, 1  # scene geoms meet the robot only
+
+
+def require_mujoco():
+    try:
+        import mujoco
+    except ImportError:
+        raise TreespecError("treespec sim needs MuJoCo: pip install 'treespec[sim]' "
+                            "(or pip install mujoco)") from None
+    return mujoco
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    """MuJoCo's (w, x, y, z) of a rotation matrix."""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    return np.array([w, x, y, z])
+
+
+def _fmt(values) -> str:
+    return " ".join(repr(float(v)) for v in np.ravel(values))
+
+
+def _obj_geom(name: str, obj, pvec: np.ndarray) -> str:
+    from scipy.spatial.transform import Rotation
+
+    position, rpy = obj.pose(pvec)
+    quat = _quat(Rotation.from_euler("xyz", rpy).as_matrix())
+    s = obj.spec
+    size: Any
+    if obj.type == "sphere":
+        kind, size = "sphere", [s.radius]
+    elif obj.type == "box":
+        kind, size = "box", np.asarray(s.size, float) / 2
+    elif obj.type == "cylinder":
+        kind, size = "cylinder", [s.radius, s.length / 2]
+    elif obj.type == "capsule":
+        kind, size = "capsule", [s.radius, s.length / 2]
+    else:
+        raise TreespecError(f"scene object '{name}': type {obj.type} has no MuJoCo geom")
+    return (f'<geom name="scene_{name}" type="{kind}" size="{_fmt(size)}" '
+            f'pos="{_fmt(position)}" quat="{_fmt(quat)}" contype="{SCENE_CONTYPE}" '
+            f'conaffinity="{SCENE_CONAFFINITY}" rgba="0.8 0.3 0.3 0.6"/>')
+
+
+def build_mjcf(tree, pvec: np.ndarray) -> tuple[str, dict[str, list[str]]]:
+    """The MJCF text of the robot and scene, and each link's geom names."""
+    from ..tree.geometry.spheres import link_pieces
+
+    robot = tree.robot
+    if robot.model is None:
+        raise TreespecError("treespec sim needs a robot from a URDF (a point system has no "
+                            "bodies to simulate)")
+    model = robot.model
+    by_joint: dict[int, list[tuple[str, np.ndarray, np.ndarray, Any]]] = {}
+    # a URDF without collision geometry gives bodies without geoms
+    has_geometry = len(robot.collision_model("treespec sim").geometryObjects) > 0
+    collision = link_pieces(robot) if has_geometry else {}
+    for link, pieces in collision.items():
+        frame = model.frames[model.getFrameId(link)]
+        for k, piece in enumerate(pieces):
+            by_joint.setdefault(frame.parentJoint, []).append(
+                (f"{link}_{k}", piece.V, piece.F, frame.placement))
+    assets: list[str] = []
+    actuators: list[str] = []
+    geoms_of: dict[str, list[str]] = {}
+    joints = {j.pin_id: j for j in robot.joints}
+
+    def geoms(jid: int) -> list[str]:
+        out = []
+        for gname, V, F, X in by_joint.get(jid, []):
+            assets.append(f'<mesh name="{gname}" vertex="{_fmt(V)}" '
+                          f'face="{" ".join(str(int(i)) for i in F.ravel())}"/>')
+            out.append(f'<geom name="{gname}" type="mesh" mesh="{gname}" '
+                       f'pos="{_fmt(X.translation)}" quat="{_fmt(_quat(X.rotation))}" '
+                       f'contype="{ROBOT_CONTYPE}" conaffinity="{ROBOT_CONAFFINITY}" '
+                       'rgba="0.7 0.7 0.75 1"/>')
+            geoms_of.setdefault(gname.rsplit("_", 1)[0], []).append(gname)
+        return out
+
+    def body(jid: int, depth: int) -> str:
+        j = joints[jid]
+        X = model.jointPlacements[jid]
+        inertia = model.inertias[jid]
+        mass = float(inertia.mass)
+        rot = np.asarray(inertia.inertia, float)
+        if mass <= 0:
+            mass, rot = 1e-3, np.eye(3) * 1e-6
+        full = [rot[0, 0], rot[1, 1], rot[2, 2], rot[0, 1], rot[0, 2], rot[1, 2]]
+        kind = "slide" if j.kind == "prismatic" else "hinge"
+        lo, hi = (float(model.lowerPositionLimit[model.joints[jid].idx_q]),
+                  float(model.upperPositionLimit[model.joints[jid].idx_q]))
+        limited = j.kind != "continuous" and np.isfinite(lo) and np.isfinite(hi)
+        rng = f' range="{lo!r} {hi!r}"' if limited else ""
+        inner = [f'<inertial pos="{_fmt(inertia.lever)}" mass="{mass!r}" '
+                 f'fullinertia="{_fmt(full)}"/>',
+                 f'<joint name="{j.name}" type="{kind}" axis="{_fmt(j.axis)}" '
+                 f'limited="{str(limited).lower()}"{rng} actuatorgravcomp="true"/>',
+                 *geoms(jid)]
+        inner += [body(k, depth + 1) for k in range(1, model.njoints)
+                  if model.parents[k] == jid]
+        effort = float(model.effortLimit[model.joints[jid].idx_v])
+        force = f' forcelimited="true" forcerange="{-effort!r} {effort!r}"' if effort > 0 else ""
+        kind_act = "velocity" if j.index is not None else "position"
+        actuators.append(f'<{kind_act} name="servo_{j.name}" joint="{j.name}" kv="1"'
+                         f'{" kp=" + chr(34) + "1" + chr(34) if kind_act == "position" else ""}'
+                         f'{force}/>')
+        return (f'<body name="body_{j.name}" pos="{_fmt(X.translation)}" '
+                f'quat="{_fmt(_quat(X.rotation))}" gravcomp="1">' + "".join(inner) + "</body>")
+
+    world = geoms(0) + [body(k, 0) for k in range(1, model.njoints) if model.parents[k] == 0]
+    world += [_obj_geom(n, o, pvec) for n, o in tree.scene.items()]
+    xml = (f'<mujoco model="{tree.name}"><compiler angle="radian"/>'
+           f'<option timestep="{TIMESTEP!r}" integrator="implicitfast"/>'
+           f'<asset>{"".join(assets)}</asset><worldbody>{"".join(world)}</worldbody>'
+           f'<actuator>{"".join(actuators)}</actuator></mujoco>')
+    return xml, geoms_of
+
+
+class CStep:
+    """The exported C's ``<name>_step`` through ctypes: the policy exported into a
+    temporary folder, built as a shared library (the same flags as the export's test
+    build, plus -fPIC -shared)."""
+
+    def __init__(self, policy, rate: float, folder: Path):
+        from ..backend.codegen import STRICT_FLAGS
+        from ..backend.native import compiler_command
+
+        cmd = compiler_command()
+        if cmd is None:
+            raise TreespecError("--backend c needs a C compiler (gcc or clang, or CC); "
+                                "--backend python runs without one")
+        policy.export_c(folder / "c")
+        name = policy.name
+        lib = folder / f"lib{name}.so"
+        proc = subprocess.run([*cmd, *STRICT_FLAGS, "-O2", "-fPIC", "-shared", "-o", str(lib),
+                               str(folder / "c" / f"{name}.c"), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode:
+            raise TreespecError(f"building the exported C failed: {proc.stderr[-2000:]}")
+        self.lib = ctypes.CDLL(str(lib))
+        for f in ("step_state_size", "workspace_size"):
+            getattr(self.lib, f"{name}_{f}").restype = ctypes.c_ulong
+        self._init = getattr(self.lib, f"{name}_step_init")
+        self._init.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double]
+        self._step = getattr(self.lib, f"{name}_step")
+        self._step.argtypes = [ctypes.c_void_p] * 5
+        self.state = ctypes.create_string_buffer(
+            getattr(self.lib, f"{name}_step_state_size")())
+        self.ws = ctypes.create_string_buffer(getattr(self.lib, f"{name}_workspace_size")())
+        self.rate, self.dof = rate, policy.dof
+        self.out = np.zeros(policy.dof)
+        self.status = 0
+
+    def reset(self, qd=None) -> None:
+        v = np.zeros(self.dof) if qd is None else np.ascontiguousarray(qd, float)
+        if self._init(ctypes.addressof(self.state), v.ctypes.data, self.rate):
+            raise TreespecError("the C step refused the rate or the measured velocity")
+
+    def __call__(self, q: np.ndarray, pvec: np.ndarray) -> np.ndarray:
+        q = np.ascontiguousarray(q, float)
+        self.status = self._step(q.ctypes.data, pvec.ctypes.data, ctypes.addressof(self.state),
+                                 self.out.ctypes.data, ctypes.addressof(self.ws))
+        return self.out.copy()
+
+
+@dataclass
+class SimRun:
+    """One start's log: a row per control tick."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qd_cmd: np.ndarray
+    tau: np.ndarray
+    contacts: list[dict] = field(default_factory=list)  # deepest per (robot geom, other)
+    unstable_at: int | None = None  # the tick where MuJoCo's state stopped being finite
+    seconds: dict = field(default_factory=dict)  # wall time: physics, policy, loop
+
+
+def simulate(tree, policy, starts: np.ndarray, duration: float, rate: float = 1000.0,
+             latency: int = 0, backend: str = "python", limited: bool = True,
+             pvec: np.ndarray | None = None, params: dict | None = None,
+             servo: float = KV) -> list[SimRun]:
+    """Run each start for ``duration`` seconds; one :class:`SimRun` per start. ``servo``
+    is the velocity loop's gain (1/s)."""
+    mujoco = require_mujoco()
+    if not (np.isfinite(rate) and rate > 0):
+        raise TreespecError(f"--rate must be a positive number of ticks per second, not {rate}")
+    if latency < 0:
+        raise TreespecError(f"--latency must be 0 or more ticks, not {latency}")
+    if backend == "c" and not limited:
+        raise TreespecError("--no-rate-limit runs the Python backend (the exported C "
+                            "always limits)")
+    per_tick = 1.0 / rate / TIMESTEP
+    substeps = int(round(per_tick))
+    if substeps < 1 or abs(per_tick - substeps) > 1e-9:
+        raise TreespecError(f"--rate {rate}: the control period must be a whole number of "
+                            f"physics steps of {TIMESTEP * 1e3:g} ms (rates 1000, 500, 250, ...)")
+    pvec = tree.params.defaults if pvec is None else pvec
+    starts = np.atleast_2d(np.asarray(starts, float))
+    lo, hi = tree.robot.lower, tree.robot.upper
+    outside = (starts < lo) | (starts > hi)
+    if outside.any():
+        i, j = map(int, np.argwhere(outside)[0])
+        raise TreespecError(f"start {i}: {tree.robot.joint_names[j]} = {starts[i, j]} is "
+                            f"outside its limits [{lo[j]}, {hi[j]}] (degrees typed as "
+                            "radians?)")
+    xml, geoms_of = build_mjcf(tree, pvec)
+    try:
+        model = mujoco.MjModel.from_xml_string(xml)
+    except Exception as exc:  # MuJoCo's own message says what it could not load
+        raise TreespecError(f"MuJoCo could not load the robot's model: {exc}") from None
+    runs = []
+    with tempfile.TemporaryDirectory() as tmp:
+        step = CStep(policy, rate, Path(tmp)) if backend == "c" else policy.step(rate, limited)
+        for start in starts:
+            runs.append(_one(mujoco, model, tree, step, backend == "c", start, duration, rate,
+                             latency, substeps, geoms_of, pvec, params or {}, servo))
+    return runs
+
+
+def _one(mujoco, model, tree, step, c_backend, start, duration, rate, latency, substeps,
+         geoms_of, pvec, params, servo):
+    data = mujoco.MjData(model)
+    robot = tree.robot
+    order = sorted((j for j in robot.joints if j.index is not None), key=lambda j: j.index)
+    held = [j for j in robot.joints if j.index is None]
+    jid = {j.name: model.joint(j.name).id for j in robot.joints}
+    qadr = np.array([model.jnt_qposadr[jid[j.name]] for j in order])
+    vadr = np.array([model.jnt_dofadr[jid[j.name]] for j in order])
+    act = np.array([model.actuator(f"servo_{j.name}").id for j in order])
+    data.qpos[qadr] = start
+    for j in held:
+        data.qpos[model.jnt_qposadr[jid[j.name]]] = j.locked_value if j.follows is None \
+            else j.multiplier * start[j.follows] + j.offset
+    mujoco.mj_forward(model, data)
+    M = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, M)
+    for j in robot.joints:  # gains scaled by the joint's inertia at the start
+        i, m = model.actuator(f"servo_{j.name}").id, M[model.jnt_dofadr[jid[j.name]]] \
+            [model.jnt_dofadr[jid[j.name]]]
+        if j.index is not None:
+            model.actuator_gainprm[i, 0] = servo * m
+            model.actuator_biasprm[i, 2] = -servo * m
+        else:
+            model.actuator_gainprm[i, 0] = KP * m
+            model.actuator_biasprm[i, 1:3] = (-KP * m, -KD * m)
+            data.ctrl[i] = data.qpos[model.jnt_qposadr[jid[j.name]]]
+    step.reset(np.zeros(len(qadr)))
+    n = int(round(duration * rate))
+    dof = len(qadr)
+    log = {k: np.zeros((n, dof)) for k in ("q", "qd", "qd_cmd", "tau")}
+    pending = [np.zeros(dof)] * latency
+    deepest: dict[tuple[str, str], float] = {}
+    robot_geoms = {model.geom(g).id: link for link, gs in geoms_of.items() for g in gs}
+    run = SimRun(np.arange(n) / rate, **log)
+    t_policy = t_physics = 0.0
+    # MuJoCo's arrays as numpy views, taken once (each attribute access builds a new one)
+    qpos, qvel, ctrl, force = data.qpos, data.qvel, data.ctrl, data.qfrc_actuator
+    mj_step, perf = mujoco.mj_step, time.perf_counter
+    log_q, log_qd, log_cmd, log_tau = log["q"], log["qd"], log["qd_cmd"], log["tau"]
+    wall0 = perf()
+    for k in range(n):
+        q, qd = qpos[qadr], qvel[vadr]
+        t0 = perf()
+        cmd = step(q, pvec) if c_backend else step(q, **params)
+        t1 = perf()
+        pending.append(cmd)
+        applied = pending.pop(0)
+        ctrl[act] = applied
+        mj_step(model, data, substeps)
+        t2 = perf()
+        t_policy += t1 - t0
+        t_physics += t2 - t1
+        log_q[k], log_qd[k], log_cmd[k], log_tau[k] = q, qd, applied, force[vadr]
+        ncon = data.ncon
+        if ncon:
+            contact = data.contact
+            for g1, g2, dist in zip(contact.geom[:ncon, 0], contact.geom[:ncon, 1],
+                                    contact.dist[:ncon], strict=True):
+                g1, g2 = int(g1), int(g2)
+                if dist < 0 and (g1 in robot_geoms or g2 in robot_geoms):
+                    a = robot_geoms.get(g1, model.geom(g1).name)
+                    b = robot_geoms.get(g2, model.geom(g2).name)
+                    key = (a, b) if a <= b else (b, a)
+                    deepest[key] = max(deepest.get(key, 0.0), -float(dist))
+        if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+            run.unstable_at = k
+            for v in log.values():
+                v[k + 1:] = np.nan
+            break
+    run.seconds = {"physics": t_physics, "policy": t_policy,
+                   "loop": perf() - wall0 - t_physics - t_policy}
+    scene_names = {f"scene_{n}" for n in tree.scene}
+    run.contacts = [{"bodies": list(key), "depth": d,
+                     "with": "scene" if any(x in scene_names for x in key) else "self"}
+                    for key, d in sorted(deepest.items())]
+    return run
+
+
+def violations(cmds: np.ndarray, limits: dict, rate: float, v0=None,
+               tolerance: float = 1e-9) -> dict[str, int]:
+    """Ticks whose command breaks each limit, recomputed from the commands alone (the
+    first tick's change from ``v0``, at rest by default)."""
+    v0 = np.zeros(cmds.shape[1]) if v0 is None else v0
+    v = np.concatenate([v0[None], cmds])
+    a = np.diff(v, axis=0) * rate
+    j = np.diff(np.concatenate([np.zeros((1, v.shape[1])), a]), axis=0) * rate
+    out = {}
+    for key, x in (("velocity", cmds), ("acceleration", a), ("jerk", j)):
+        lim = np.asarray(limits[key], float)
+        out[key] = int((np.abs(x) > lim * (1 + tolerance)).any(1).sum())
+    return out
+
+
+def run_sim(tree, policy, starts: np.ndarray, duration: float, rate: float, latency: int,
+            backend: str, limited: bool, params: dict, out: Path, tolerance: float,
+            force: bool = False, inputs=()) -> dict:
+    """Simulate each start and write ``out``: ``log.npz`` (a row per control tick; a
+    leading axis per start when there are several) and ``metrics.json``: per start,
+    success as ``evaluate`` judges it but with MuJoCo's contacts (robot against the scene
+    deeper than PENETRATION), the command-limit violations recomputed from the logged
+    commands, the worst velocity tracking error, the peak torque as a fraction of the
+    effort limit, the real-time factor and where the time went."""
+    import json
+
+    from ..files import OutputFolder
+    from .metrics import goal_errors, within_limits
+
+    pvec = tree.params.pack(params) if params else tree.params.defaults
+    wall = time.perf_counter()
+    runs = simulate(tree, policy, starts, duration, rate, latency, backend, limited, pvec,
+                    params)
+    wall = time.perf_counter() - wall
+    limits = policy.command_limits
+    effort = np.array([tree.robot.model.effortLimit[tree.robot.model.joints[j.pin_id].idx_v]
+                       for j in sorted((j for j in tree.robot.joints if j.index is not None),
+                                       key=lambda j: j.index)])
+    rows: list[dict[str, Any]] = []
+    for i, r in enumerate(runs):
+        good = slice(0, r.unstable_at + 1 if r.unstable_at is not None else len(r.t))
+        q_end = r.q[good][-1]
+        errors = goal_errors(policy, tree, q_end, **params)
+        deep = [c for c in r.contacts if c["with"] == "scene" and c["depth"] > PENETRATION]
+        reached = bool(errors) and all(e <= tolerance for e in errors.values())
+        rows.append({
+            "start": i, "reached": reached, "final_errors": errors,
+            "contact_free": not deep, "within_limits": within_limits(tree.robot, r.q[good]),
+            "stable": r.unstable_at is None, "unstable_at_tick": r.unstable_at,
+            "success": reached and not deep and r.unstable_at is None and
+            within_limits(tree.robot, r.q[good]),
+            "contacts": r.contacts,
+            "violations": violations(r.qd_cmd[good], limits, rate),
+            "tracking_error": float(np.abs(r.qd[good] - r.qd_cmd[good]).max()),
+            "peak_torque_fraction": float((np.abs(r.tau[good]) /
+                                           np.where(effort > 0, effort, np.inf)).max()),
+            "seconds": r.seconds,
+            "real_time_factor": float(len(r.t) / rate / max(sum(r.seconds.values()), 1e-12)),
+        })
+    ticks = sum(len(r.t) for r in runs)
+    report: dict[str, Any] = {
+        "rate": rate, "latency_ticks": latency, "backend": backend, "rate_limited": limited,
+        "duration": duration, "tolerance": tolerance, "servo_gain": KV,
+        "physics_step": TIMESTEP, "success_rate": float(np.mean([r["success"] for r in rows])),
+        "violations_per_1000_ticks": {
+            k: 1000.0 * sum(r["violations"][k] for r in rows) / max(ticks, 1)
+            for k in ("velocity", "acceleration", "jerk")},
+        "wall_seconds": wall, "runs": rows}
+    with OutputFolder(out, "treespec sim", [*tree.input_files(), *inputs], force) as staged:
+        arrays: dict[str, Any] = {k: np.stack([getattr(r, k) for r in runs]) for k in
+                                  ("q", "qd", "qd_cmd", "tau")}
+        if len(runs) == 1:
+            arrays = {k: v[0] for k, v in arrays.items()}
+        arrays["t"] = runs[0].t
+        arrays["joint_names"] = np.array(tree.robot.joint_names)
+        np.savez(staged / "log.npz", **arrays)
+        (staged / "metrics.json").write_text(json.dumps(report, indent=2) + "\n")
+    return report
