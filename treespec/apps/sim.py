@@ -139,15 +139,17 @@ def build_mjcf(tree, pvec: np.ndarray) -> tuple[str, dict[str, list[str]]]:
                   float(model.upperPositionLimit[model.joints[jid].idx_q]))
         limited = j.kind != "continuous" and np.isfinite(lo) and np.isfinite(hi)
         rng = f' range="{lo!r} {hi!r}"' if limited else ""
+        effort = float(model.effortLimit[model.joints[jid].idx_v])
+        force = f' forcelimited="true" forcerange="{-effort!r} {effort!r}"' if effort > 0 else ""
+        total = (f' actuatorfrclimited="true" actuatorfrcrange="{-effort!r} {effort!r}"'
+                 if effort > 0 else "")  # the servo and the gravity compensation together
         inner = [f'<inertial pos="{_fmt(inertia.lever)}" mass="{mass!r}" '
                  f'fullinertia="{_fmt(full)}"/>',
                  f'<joint name="{j.name}" type="{kind}" axis="{_fmt(j.axis)}" '
-                 f'limited="{str(limited).lower()}"{rng} actuatorgravcomp="true"/>',
+                 f'limited="{str(limited).lower()}"{rng} actuatorgravcomp="true"{total}/>',
                  *geoms(jid)]
         inner += [body(k, depth + 1) for k in range(1, model.njoints)
                   if model.parents[k] == jid]
-        effort = float(model.effortLimit[model.joints[jid].idx_v])
-        force = f' forcelimited="true" forcerange="{-effort!r} {effort!r}"' if effort > 0 else ""
         kind_act = "velocity" if j.index is not None else "position"
         actuators.append(f'<{kind_act} name="servo_{j.name}" joint="{j.name}" kv="1"'
                          f'{" kp=" + chr(34) + "1" + chr(34) if kind_act == "position" else ""}'
