@@ -28,6 +28,7 @@ gives the command, applied ``latency`` ticks later.
 from __future__ import annotations
 
 import ctypes
+import math
 import subprocess
 import tempfile
 import time
@@ -198,7 +199,12 @@ class CStep:
             getattr(self.lib, f"{name}_step_state_size")())
         self.ws = ctypes.create_string_buffer(getattr(self.lib, f"{name}_workspace_size")())
         self.rate, self.dof = rate, policy.dof
+        # buffers and their addresses made once: a tick then costs one foreign call
+        self.q, self.p = np.zeros(policy.dof), np.zeros(max(policy.params.size, 1))
         self.out = np.zeros(policy.dof)
+        self._args = [ctypes.c_void_p(a) for a in (
+            self.q.ctypes.data, self.p.ctypes.data, ctypes.addressof(self.state),
+            self.out.ctypes.data, ctypes.addressof(self.ws))]
         self.status = 0
 
     def reset(self, qd=None) -> None:
@@ -207,10 +213,11 @@ class CStep:
             raise TreespecError("the C step refused the rate or the measured velocity")
 
     def __call__(self, q: np.ndarray, pvec: np.ndarray) -> np.ndarray:
-        q = np.ascontiguousarray(q, float)
-        self.status = self._step(q.ctypes.data, pvec.ctypes.data, ctypes.addressof(self.state),
-                                 self.out.ctypes.data, ctypes.addressof(self.ws))
-        return self.out.copy()
+        """The command for ``q`` (a view of a buffer the next call overwrites)."""
+        self.q[:] = q
+        self.p[:len(pvec)] = pvec
+        self.status = self._step(*self._args)
+        return self.out
 
 
 @dataclass
@@ -300,7 +307,7 @@ def _one(mujoco, model, tree, step, c_backend, start, duration, rate, latency, s
     n = int(round(duration * rate))
     dof = len(qadr)
     log = {k: np.zeros((n, dof)) for k in ("q", "qd", "qd_cmd", "tau")}
-    pending = [np.zeros(dof)] * latency
+    pending = [np.zeros(dof) for _ in range(latency)]
     deepest: dict[tuple[str, str], float] = {}
     robot_geoms = {model.geom(g).id: link for link, gs in geoms_of.items() for g in gs}
     run = SimRun(np.arange(n) / rate, **log)
@@ -315,8 +322,11 @@ def _one(mujoco, model, tree, step, c_backend, start, duration, rate, latency, s
         t0 = perf()
         cmd = step(q, pvec) if c_backend else step(q, **params)
         t1 = perf()
-        pending.append(cmd)
-        applied = pending.pop(0)
+        if latency:
+            pending.append(cmd.copy())
+            applied = pending.pop(0)
+        else:
+            applied = cmd
         ctrl[act] = applied
         mj_step(model, data, substeps)
         t2 = perf()
@@ -334,7 +344,7 @@ def _one(mujoco, model, tree, step, c_backend, start, duration, rate, latency, s
                     b = robot_geoms.get(g2, model.geom(g2).name)
                     key = (a, b) if a <= b else (b, a)
                     deepest[key] = max(deepest.get(key, 0.0), -float(dist))
-        if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+        if not math.isfinite(qpos.sum() + qvel.sum()):  # a NaN or infinity anywhere
             run.unstable_at = k
             for v in log.values():
                 v[k + 1:] = np.nan
