@@ -130,3 +130,30 @@ def test_without_mujoco_sim_says_what_to_install(runner, tmp_path, monkeypatch):
     result = runner.invoke(cli, ["sim", str(ROOT / "examples" / "planar_reach.yaml"), "--starts",
                                  "0,0,0", "-o", str(tmp_path / "o")])
     assert result.exit_code == 2 and "pip install 'treespec[sim]'" in result.output
+
+
+def test_an_unstable_run_stops_and_keeps_its_log(planar, monkeypatch):
+    """A command that turns NaN at tick 10 (MuJoCo then resets its state and counts a
+    warning, which would otherwise go on unseen): the run stops at that tick with
+    MuJoCo's warning named, the log before it is kept, the rest is NaN."""
+    tree, policy = planar
+    real = type(policy).step
+
+    def broken(self, rate=1000.0, limited=True):
+        inner = real(self, rate, limited)
+        calls = {"n": 0}
+
+        class Broken:
+            def reset(self, qd=None):
+                inner.reset(qd)
+
+            def __call__(self, q, **params):
+                calls["n"] += 1
+                out = inner(q, **params)
+                return out * np.nan if calls["n"] > 10 else out
+        return Broken()
+
+    monkeypatch.setattr(type(policy), "step", broken)
+    run = simulate(tree, policy, np.array([[0.3, 0.5, -0.4]]), 0.1, backend="python")[0]
+    assert run.unstable_at == 10 and "mjWARN_BADCTRL" in run.warnings
+    assert np.isfinite(run.q[:11]).all() and np.isnan(run.q[11:]).all()

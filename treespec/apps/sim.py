@@ -231,6 +231,7 @@ class SimRun:
     tau: np.ndarray
     contacts: list[dict] = field(default_factory=list)  # deepest per (robot geom, other)
     unstable_at: int | None = None  # the tick where MuJoCo's state stopped being finite
+    warnings: list[str] = field(default_factory=list)  # MuJoCo's, at that tick
     seconds: dict = field(default_factory=dict)  # wall time: physics, policy, loop
 
 
@@ -316,6 +317,10 @@ def _one(mujoco, model, tree, step, c_backend, start, duration, rate, latency, s
     qpos, qvel, ctrl, force = data.qpos, data.qvel, data.ctrl, data.qfrc_actuator
     mj_step, perf = mujoco.mj_step, time.perf_counter
     log_q, log_qd, log_cmd, log_tau = log["q"], log["qd"], log["qd_cmd"], log["tau"]
+    unstable = np.array([int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS,
+                                          mujoco.mjtWarning.mjWARN_BADQVEL,
+                                          mujoco.mjtWarning.mjWARN_BADQACC,
+                                          mujoco.mjtWarning.mjWARN_BADCTRL)])
     wall0 = perf()
     for k in range(n):
         q, qd = qpos[qadr], qvel[vadr]
@@ -344,8 +349,13 @@ def _one(mujoco, model, tree, step, c_backend, start, duration, rate, latency, s
                     b = robot_geoms.get(g2, model.geom(g2).name)
                     key = (a, b) if a <= b else (b, a)
                     deepest[key] = max(deepest.get(key, 0.0), -float(dist))
-        if not math.isfinite(qpos.sum() + qvel.sum()):  # a NaN or infinity anywhere
+        # MuJoCo resets a state that turns NaN, infinite or huge and counts a warning:
+        # either ends the run here
+        bad = data.warning.number[unstable].any()
+        if bad or not math.isfinite(qpos.sum() + qvel.sum()):
             run.unstable_at = k
+            run.warnings = [str(mujoco.mjtWarning(int(i)).name) for i in unstable
+                            if data.warning.number[i]]
             for v in log.values():
                 v[k + 1:] = np.nan
             break
@@ -407,6 +417,7 @@ def run_sim(tree, policy, starts: np.ndarray, duration: float, rate: float, late
             "start": i, "reached": reached, "final_errors": errors,
             "contact_free": not deep, "within_limits": within_limits(tree.robot, r.q[good]),
             "stable": r.unstable_at is None, "unstable_at_tick": r.unstable_at,
+            "mujoco_warnings": r.warnings,
             "success": reached and not deep and r.unstable_at is None and
             within_limits(tree.robot, r.q[good]),
             "contacts": r.contacts,
