@@ -224,3 +224,69 @@ def test_the_policy_defaults_to_the_urdf_velocity_limits():
     qd = policy(np.array([1.0, 2.0]))
     ratio = np.abs(qd) / [2.175, 2.61]
     assert ratio.max() <= 1 and ratio.max() > 1 - 1e-9  # the posture asks for far more
+
+
+XARM = """treespec: 1
+name: xarm_reach
+include: [bodies.yaml]
+robot: {{urdf: xarm7{limits}}}
+parameters:
+  target: [0.3, 0.2, 0.3]
+  obstacle: [0.5, 0.0, 0.3]
+scene:
+  ball: {{type: sphere, radius: 0.05, position: $obstacle}}
+nodes:
+  hand: {{parent: root, map: {{type: frame_point, frame: link7}}}}
+leaves:
+  reach:   {{node: hand, type: attractor, goal: $target, gain: 2.0, max_speed: 0.4,
+             metric: 10.0}}
+  avoid:   {{type: collision, bodies: all, obstacles: [ball], cutoff: 0.04, gain: 1.0e-3}}
+  limits:  {{node: root, type: joint_limits, margin: 0.05, cutoff: 0.3}}
+  posture: {{node: root, type: posture, metric: 0.02}}
+"""
+
+
+@pytest.mark.parametrize("bounded", [True, False])
+def test_a_start_a_millimetre_from_a_ball_escapes_with_a_falling_potential(bounded, tmp_path):
+    """As a new user tried it on a robot the project does not bundle: an xArm7, spheres
+    from `treespec spheres` on its wrist links, a ball placed under the wrist 1.3 mm from
+    the nearest sphere, RK4 at 0.01 s. Bounded (the URDF's 3.14 rad/s), the first command
+    is at the limit, the potential falls from about 285 and the hand reaches the goal.
+    Unbounded, the first command is ~1e5 rad/s and the rollout's potential rises."""
+    from treespec.apps.metrics import goal_errors
+    from treespec.apps.rollout import rollout
+    from treespec.apps.summary import potential_rose
+    from treespec.policy.compiled import compile_policy
+    from treespec.spec import load_spec
+    from treespec.spec.models import UrdfRobotSpec
+    from treespec.spec.source import SourceMap
+    from treespec.tree.build import build_tree
+    from treespec.tree.geometry.spheres import bodies_yaml, fit_robot
+    from treespec.tree.robot import build_urdf_robot
+
+    robot = build_urdf_robot(UrdfRobotSpec(urdf="xarm7"), tmp_path, SourceMap("t"))
+    fits = fit_robot(robot, links=["link5", "link6", "link7"])
+    (tmp_path / "bodies.yaml").write_text(bodies_yaml(fits))
+    spec = tmp_path / "xarm.yaml"
+    spec.write_text(XARM.format(limits="" if bounded else ", limits: {velocity: .inf}"))
+    tree = build_tree(load_spec(spec))
+    policy = compile_policy(tree, native=False)
+    q0 = np.array([0.0, 0.3, 0.0, 1.2, 0.0, 0.9, 0.0])
+    C = policy.task("avoid", q0)[0].reshape(-1, 3)
+    r = np.array([rad for f in fits for _, rad in f.spheres])
+    down = np.array([0.0, 0.0, -1.0])
+    k = int(np.argmin(C[:, 2] - r))  # the lowest sphere; the ball goes under it
+    ball = C[k] + (r[k] + 0.05 + 0.0013) * down
+    for _ in range(50):
+        gap = np.linalg.norm(C - ball, axis=1) - r - 0.05
+        ball = ball + (0.0013 - gap.min()) * down
+    assert abs((np.linalg.norm(C - ball, axis=1) - r - 0.05).min() - 0.0013) < 1e-9
+    first = np.abs(policy(q0, obstacle=ball)).max()
+    traj = rollout(policy, q0[None], 6.0, 0.01, "rk4", obstacle=ball)[:, 0]
+    phi = np.array([policy.potential(q, obstacle=ball) for q in traj])
+    assert phi[0] > 100  # the barrier is deep in charge at the start
+    if bounded:
+        assert first <= 3.14 and not potential_rose(phi)
+        assert goal_errors(policy, tree, traj[-1], obstacle=ball)["reach"] < 0.01
+    else:
+        assert first > 1e4 and potential_rose(phi)

@@ -288,7 +288,7 @@ def merge_includes(data: Any, smap: SourceMap, base_dir: Path) -> bool:
     names = data.pop("include")
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names) or \
             len(names) > MAX_INCLUDES:
-        raise SpecError(smap.issue(("include",), f"include: a list of at most {MAX_INCLUDES} "
+        raise SpecError(smap.issue(("include",), f"a list of at most {MAX_INCLUDES} "
                                    "file names, relative to the spec"))
     for i, name in enumerate(names):
         path = _include_path(base_dir, name, smap, i)
