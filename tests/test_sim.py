@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
 from conftest import ROOT
 
+os.environ.setdefault("MUJOCO_GL", "egl")  # as treespec sim sets it, before mujoco loads
 mujoco = pytest.importorskip("mujoco")
 
 import treespec  # noqa: E402
@@ -96,6 +98,16 @@ def test_sim_command_writes_the_log_and_metrics(runner, tmp_path):
     assert metrics["latency_ticks"] == 2 and metrics["runs"][0]["stable"]
     assert set(metrics["violations_per_1000_ticks"]) == {"velocity", "acceleration", "jerk"}
     assert "success" in result.output or "FAILED" in result.output
+    if metrics["frames"] is None:  # no offscreen GL here: one warning, the rest written
+        assert "no frames: offscreen rendering is not available" in result.stderr
+    else:  # the contact sheet and the motion of the first start, rendered by MuJoCo
+        assert metrics["frames"] == ["frames.png", "motion.gif"]
+        assert (out / "frames.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert (out / "motion.gif").read_bytes()[:6] == b"GIF89a"
+        from PIL import Image
+
+        sheet = np.asarray(Image.open(out / "frames.png"))
+        assert sheet.shape[:2] == (240 * 3, 320 * 4) and sheet.std() > 10  # not blank
 
 
 @pytest.mark.parametrize("args, message", [

@@ -460,6 +460,8 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
 @click.option("--param", "params", multiple=True, help="NAME=V1,V2,... (repeatable)")
 @click.option("--tolerance", type=POSITIVE, default=0.02, show_default=True,
               help="goal distance for success (m)")
+@click.option("--no-frames", "no_frames", is_flag=True,
+              help="skip frames.png and motion.gif (the first start, rendered offscreen)")
 @click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
               required=True)
 @click.option("--no-check-spec", "no_check", is_flag=True,
@@ -468,7 +470,7 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
 @no_learned_opt
 @reports_errors
 def sim_cmd(spec, weights, starts, duration, rate, latency, backend, no_limit, params,
-            tolerance, out, no_check, force, no_learned) -> None:
+            tolerance, no_frames, out, no_check, force, no_learned) -> None:
     """Run the policy's rate-limited step in a control loop on a MuJoCo model of the robot."""
     from .apps.evaluate import parse_params, parse_starts
     from .apps.sim import require_mujoco, run_sim
@@ -486,7 +488,7 @@ def sim_cmd(spec, weights, starts, duration, rate, latency, backend, no_limit, p
 
         backend = "c" if compiler_command() is not None and not no_limit else "python"
     report = run_sim(tree, policy, Q0, duration, rate, latency, backend, not no_limit, values,
-                     out, tolerance, force, inputs)
+                     out, tolerance, force, inputs, frames=not no_frames)
     v = report["violations_per_1000_ticks"]
     click.echo(f"{len(report['runs'])} runs x {duration} s at {rate:g} Hz ({backend} step"
                f"{', rate-limited' if not no_limit else ''}, latency {latency}); success "
@@ -504,7 +506,10 @@ def sim_cmd(spec, weights, starts, duration, rate, latency, backend, no_limit, p
         if not r["stable"]:
             line += f"; UNSTABLE at tick {r['unstable_at_tick']} (the log stops there)"
         click.echo(line)
-    click.echo(f"wrote {out / 'log.npz'}, {out / 'metrics.json'}")
+    if report["frames_error"]:
+        click.echo(f"warning: no frames: {report['frames_error']}", err=True)
+    click.echo(f"wrote {out / 'log.npz'}, {out / 'metrics.json'}" +
+               "".join(f", {out / f}" for f in report["frames"] or []))
 
 
 @cli.command("evaluate")

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import os
 import subprocess
 import tempfile
 import time
@@ -49,6 +50,9 @@ SCENE_CONTYPE, SCENE_CONAFFINITY = 2, 1  # scene geoms meet the robot only
 
 
 def require_mujoco():
+    # offscreen frames: EGL renders on a headless machine (Mesa's libEGL; Debian's
+    # libegl-mesa0), where the default (GLFW) needs a display; a user's choice stands
+    os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import mujoco
     except ImportError:
@@ -158,7 +162,10 @@ def build_mjcf(tree, pvec: np.ndarray) -> tuple[str, dict[str, list[str]]]:
         return (f'<body name="body_{j.name}" pos="{_fmt(X.translation)}" '
                 f'quat="{_fmt(_quat(X.rotation))}" gravcomp="1">' + "".join(inner) + "</body>")
 
-    world = geoms(0) + [body(k, 0) for k in range(1, model.njoints) if model.parents[k] == 0]
+    world = ['<light pos="0 0 3" dir="0 0 -1" directional="true"/>',
+             '<geom name="floor" type="plane" size="2 2 0.01" contype="0" conaffinity="0" '
+             'rgba="0.9 0.9 0.9 1"/>']  # seen in the frames, touched by nothing
+    world += geoms(0) + [body(k, 0) for k in range(1, model.njoints) if model.parents[k] == 0]
     world += [_obj_geom(n, o, pvec) for n, o in tree.scene.items()]
     xml = (f'<mujoco model="{tree.name}"><compiler angle="radian"/>'
            f'<option timestep="{TIMESTEP!r}" integrator="implicitfast"/>'
@@ -385,7 +392,7 @@ def violations(cmds: np.ndarray, limits: dict, rate: float, v0=None,
 
 def run_sim(tree, policy, starts: np.ndarray, duration: float, rate: float, latency: int,
             backend: str, limited: bool, params: dict, out: Path, tolerance: float,
-            force: bool = False, inputs=()) -> dict:
+            force: bool = False, inputs=(), frames: bool = True) -> dict:
     """Simulate each start and write ``out``: ``log.npz`` (a row per control tick; a
     leading axis per start when there are several) and ``metrics.json``: per start,
     success as ``evaluate`` judges it but with MuJoCo's contacts (robot against the scene
@@ -445,5 +452,73 @@ def run_sim(tree, policy, starts: np.ndarray, duration: float, rate: float, late
         arrays["t"] = runs[0].t
         arrays["joint_names"] = np.array(tree.robot.joint_names)
         np.savez(staged / "log.npz", **arrays)
+        report["frames"] = report["frames_error"] = None
+        if frames:  # the first start's run
+            try:
+                report["frames"] = [p.name for p in render(tree, runs[0].q, rate, staged,
+                                                           pvec)]
+            except TreespecError as exc:
+                report["frames_error"] = str(exc)
         (staged / "metrics.json").write_text(json.dumps(report, indent=2) + "\n")
     return report
+
+
+FRAMES = 12  # in the contact sheet
+GIF_FPS = 10
+
+
+def render(tree, q: np.ndarray, rate: float, out: Path, pvec: np.ndarray,
+           size: tuple[int, int] = (320, 240)) -> list[Path]:
+    """``frames.png`` (a contact sheet of FRAMES moments) and ``motion.gif`` (GIF_FPS
+    frames a second of simulated time) of one run's joint path ``q`` (ticks, dof), drawn
+    by MuJoCo's offscreen renderer on the model the run used. Raises TreespecError where
+    rendering is not available (no EGL or OSMesa, no Pillow)."""
+    mujoco = require_mujoco()
+    try:
+        from PIL import Image
+    except ImportError:
+        raise TreespecError("frames need Pillow (pip install pillow)") from None
+    xml, _ = build_mjcf(tree, pvec)
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    try:
+        renderer = mujoco.Renderer(model, size[1], size[0])
+    except Exception as exc:  # no GL context: EGL or OSMesa missing
+        raise TreespecError(f"offscreen rendering is not available here ({exc}); set "
+                            "MUJOCO_GL=egl or osmesa (with its library installed) before "
+                            "mujoco is first imported") from None
+    camera = mujoco.MjvCamera()
+    camera.lookat[:] = (0.3, 0.0, 0.35)
+    camera.distance, camera.azimuth, camera.elevation = 1.9, 135.0, -25.0
+    robot = tree.robot
+    order = sorted((j for j in robot.joints if j.index is not None), key=lambda j: j.index)
+    qadr = np.array([model.jnt_qposadr[model.joint(j.name).id] for j in order])
+    held = [(model.jnt_qposadr[model.joint(j.name).id], j) for j in robot.joints
+            if j.index is None]
+    good = q[np.isfinite(q).all(1)]
+
+    def frame(row: np.ndarray) -> np.ndarray:
+        data.qpos[qadr] = row
+        for a, j in held:
+            data.qpos[a] = j.locked_value if j.follows is None else \
+                j.multiplier * row[j.follows] + j.offset
+        mujoco.mj_forward(model, data)
+        renderer.update_scene(data, camera)
+        return renderer.render().copy()
+
+    try:
+        sheet_rows = np.linspace(0, len(good) - 1, FRAMES).astype(int)
+        tiles = [frame(good[i]) for i in sheet_rows]
+        cols = 4
+        h, w = tiles[0].shape[:2]
+        sheet = np.full((h * -(-FRAMES // cols), w * cols, 3), 255, np.uint8)
+        for n, tile in enumerate(tiles):
+            sheet[(n // cols) * h:(n // cols + 1) * h, (n % cols) * w:(n % cols + 1) * w] = tile
+        Image.fromarray(sheet).save(out / "frames.png")
+        stride = max(1, int(round(rate / GIF_FPS)))
+        images = [Image.fromarray(frame(row)) for row in good[::stride]]
+        images[0].save(out / "motion.gif", save_all=True, append_images=images[1:],
+                       duration=int(1000 / GIF_FPS), loop=0)
+    finally:
+        renderer.close()
+    return [out / "frames.png", out / "motion.gif"]
