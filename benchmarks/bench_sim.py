@@ -37,13 +37,14 @@ def main() -> None:
     args = parser.parse_args()
     import treespec
     from treespec.apps.metrics import success_from
+    from treespec.apps.rollout import rollout
     from treespec.apps.scene import CollisionChecker
-    from treespec.apps.sim import PENETRATION, simulate, violations
+    from treespec.apps.sim import PENETRATION, mujoco_penetrations, simulate, violations
     from treespec.apps.tasks import TOLERANCE, novel_starts
     from treespec.tree import hand_designed
 
     load_before = os.getloadavg()[0]
-    rows = []
+    rows, agree = [], []
     for name in args.tasks.split(","):
         tree = treespec.load(ROOT / "tasks" / f"{name}.yaml")
         policies = [("default", hand_designed(tree))]
@@ -57,6 +58,15 @@ def main() -> None:
             checker = CollisionChecker.from_tree(t)
             kin = success_from(policy, t, starts, args.duration, 0.01, TOLERANCE, checker)
             kin_rate = float(np.mean([o.success for o in kin]))
+            # MuJoCo's contacts against treespec's check, state by state along the
+            # kinematic rollouts (every 5th state)
+            traj = rollout(policy, starts, args.duration, 0.01, "rk4")[::5]
+            states = traj.reshape(-1, traj.shape[-1])
+            ours = np.array([checker.collides(q) for q in states])
+            theirs = mujoco_penetrations(t, states) > PENETRATION
+            agree.append((name, label, len(states), int(ours.sum()), int(theirs.sum()),
+                          int((theirs & ~ours).sum()), int((ours & ~theirs).sum())))
+            print(agree[-1], flush=True)
             for latency in (0, 2):
                 for limited in (True, False):
                     backend = "c" if limited else "python"
@@ -103,6 +113,13 @@ def main() -> None:
                      f"{kin:.0%} | {sim:.0%} | {bad:.3g} | {first} | {track:.3g} | "
                      f"{torque:.2f} | {rtf:.1f} | {split['physics']:.0f} / "
                      f"{split['policy']:.0f} / {split['loop']:.0f} |")
+    lines += ["", "MuJoCo's contacts (deeper than 1 mm) against treespec's check (coal on the "
+              "URDF's meshes), state by state along the kinematic rollouts (every 5th state "
+              "of RK4 at 0.01 s):", "",
+              "| task | policy | states | treespec: collision | MuJoCo: contact | MuJoCo "
+              "only | treespec only |", "|---|---|---|---|---|---|---|"]
+    lines += [f"| {a} | {b} | {n:,} | {o} | {m} | {mo} | {oo} |"
+              for a, b, n, o, m, mo, oo in agree]
     write_block(ROOT / "docs" / "sim.md", "bench_sim", "\n".join(lines),
                 "Deploying on a robot: bounded velocities, rate limits, simulation")
 

@@ -169,3 +169,18 @@ def test_an_unstable_run_stops_and_keeps_its_log(planar, monkeypatch):
     run = simulate(tree, policy, np.array([[0.3, 0.5, -0.4]]), 0.1, backend="python")[0]
     assert run.unstable_at == 10 and "mjWARN_BADCTRL" in run.warnings
     assert np.isfinite(run.q[:11]).all() and np.isnan(run.q[11:]).all()
+
+
+def test_mujoco_and_treespec_agree_on_contact_at_states(panda):
+    """The ball placed on the hand: both MuJoCo's contacts and treespec's check (coal on
+    the meshes) say so; the ball far away: neither does."""
+    from treespec.apps.scene import CollisionChecker
+    from treespec.apps.sim import mujoco_penetrations
+
+    tree, policy = panda
+    hand = policy.task("hand", PANDA_Q0)[0]
+    for where, touching in ((hand, True), (np.array([2.0, 2.0, 2.0]), False)):
+        pvec = tree.params.pack({"obstacle": where})
+        depth = mujoco_penetrations(tree, PANDA_Q0[None], pvec)[0]
+        assert (depth > 1e-3) == touching
+        assert CollisionChecker.from_tree(tree, pvec).collides(PANDA_Q0) == touching

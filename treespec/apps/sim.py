@@ -522,3 +522,37 @@ def render(tree, q: np.ndarray, rate: float, out: Path, pvec: np.ndarray,
     finally:
         renderer.close()
     return [out / "frames.png", out / "motion.gif"]
+
+
+def mujoco_penetrations(tree, Q: np.ndarray, pvec: np.ndarray | None = None) -> np.ndarray:
+    """Per joint state of ``Q`` (N, dof), the deepest contact MuJoCo finds between the
+    robot and the scene on the sim's model (m, 0 where none): collision detection at
+    each state, no dynamics. For comparing MuJoCo's contacts with treespec's own check
+    (apps.scene.CollisionChecker) state by state."""
+    mujoco = require_mujoco()
+    pvec = tree.params.defaults if pvec is None else pvec
+    xml, geoms_of = build_mjcf(tree, pvec)
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    robot_geoms = {model.geom(g).id for gs in geoms_of.values() for g in gs}
+    scene = {model.geom(f"scene_{n}").id for n in tree.scene}
+    robot = tree.robot
+    order = sorted((j for j in robot.joints if j.index is not None), key=lambda j: j.index)
+    qadr = np.array([model.jnt_qposadr[model.joint(j.name).id] for j in order])
+    held = [(model.jnt_qposadr[model.joint(j.name).id], j) for j in robot.joints
+            if j.index is None]
+    out = np.zeros(len(Q))
+    for k, q in enumerate(np.atleast_2d(Q)):
+        data.qpos[qadr] = q
+        for a, j in held:
+            data.qpos[a] = j.locked_value if j.follows is None else \
+                j.multiplier * q[j.follows] + j.offset
+        mujoco.mj_forward(model, data)
+        n = data.ncon
+        if n:
+            g, dist = data.contact.geom[:n], data.contact.dist[:n]
+            hit = [(int(a) in robot_geoms and int(b) in scene) or
+                   (int(b) in robot_geoms and int(a) in scene) for a, b in g]
+            depth = -dist[np.array(hit, bool)]
+            out[k] = max(0.0, float(depth.max())) if depth.size else 0.0
+    return out
