@@ -62,6 +62,10 @@ def main() -> None:
             # kinematic rollouts (every 5th state)
             traj = rollout(policy, starts, args.duration, 0.01, "rk4")[::5]
             states = traj.reshape(-1, traj.shape[-1])
+            if label == "default":  # and random states within the joint limits, once a task
+                lo, hi = t.robot.lower, t.robot.upper
+                states = np.concatenate([states, np.random.default_rng(0).uniform(
+                    lo, hi, (2000, len(lo)))])
             ours = np.array([checker.collides(q) for q in states])
             theirs = mujoco_penetrations(t, states) > PENETRATION
             agree.append((name, label, len(states), int(ours.sum()), int(theirs.sum()),
@@ -115,7 +119,8 @@ def main() -> None:
                      f"{split['policy']:.0f} / {split['loop']:.0f} |")
     lines += ["", "MuJoCo's contacts (deeper than 1 mm) against treespec's check (coal on the "
               "URDF's meshes), state by state along the kinematic rollouts (every 5th state "
-              "of RK4 at 0.01 s):", "",
+              "of RK4 at 0.01 s; with the default's rows, 2,000 random states within the "
+              "joint limits):", "",
               "| task | policy | states | treespec: collision | MuJoCo: contact | MuJoCo "
               "only | treespec only |", "|---|---|---|---|---|---|---|"]
     lines += [f"| {a} | {b} | {n:,} | {o} | {m} | {mo} | {oo} |"
