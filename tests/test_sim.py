@@ -144,7 +144,7 @@ def test_without_mujoco_sim_says_what_to_install(runner, tmp_path, monkeypatch):
     assert result.exit_code == 2 and "pip install 'treespec[sim]'" in result.output
 
 
-def test_an_unstable_run_stops_and_keeps_its_log(planar, monkeypatch):
+def test_an_unstable_run_stops_and_keeps_its_log(planar, monkeypatch, tmp_path):
     """A command that turns NaN at tick 10 (MuJoCo then resets its state and counts a
     warning, which would otherwise go on unseen): the run stops at that tick with
     MuJoCo's warning named, the log before it is kept, the rest is NaN."""
@@ -166,8 +166,11 @@ def test_an_unstable_run_stops_and_keeps_its_log(planar, monkeypatch):
         return Broken()
 
     monkeypatch.setattr(type(policy), "step", broken)
+    monkeypatch.chdir(tmp_path)
     run = simulate(tree, policy, np.array([[0.3, 0.5, -0.4]]), 0.1, backend="python")[0]
     assert run.unstable_at == 10 and "mjWARN_BADCTRL" in run.warnings
+    assert any("CTRL" in m for m in run.messages)
+    assert not any(tmp_path.iterdir())  # MuJoCo's MUJOCO_LOG.TXT is not written
     assert np.isfinite(run.q[:11]).all() and np.isnan(run.q[11:]).all()
 
 

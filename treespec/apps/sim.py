@@ -239,6 +239,7 @@ class SimRun:
     contacts: list[dict] = field(default_factory=list)  # deepest per (robot geom, other)
     unstable_at: int | None = None  # the tick where MuJoCo's state stopped being finite
     warnings: list[str] = field(default_factory=list)  # MuJoCo's, at that tick
+    messages: list[str] = field(default_factory=list)  # the text of MuJoCo's warnings
     seconds: dict = field(default_factory=dict)  # wall time: physics, policy, loop
 
 
@@ -275,12 +276,23 @@ def simulate(tree, policy, starts: np.ndarray, duration: float, rate: float = 10
         model = mujoco.MjModel.from_xml_string(xml)
     except Exception as exc:  # MuJoCo's own message says what it could not load
         raise TreespecError(f"MuJoCo could not load the robot's model: {exc}") from None
-    runs = []
-    with tempfile.TemporaryDirectory() as tmp:
-        step = CStep(policy, rate, Path(tmp)) if backend == "c" else policy.step(rate, limited)
-        for start in starts:
-            runs.append(_one(mujoco, model, tree, step, backend == "c", start, duration, rate,
-                             latency, substeps, geoms_of, pvec, params or {}, servo))
+    runs: list[SimRun] = []
+    messages: list[str] = []
+    # MuJoCo's own warning handler prints and writes MUJOCO_LOG.TXT into the working
+    # folder; its messages are kept with the run instead
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(messages.append)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            step = CStep(policy, rate, Path(tmp)) if backend == "c" else \
+                policy.step(rate, limited)
+            for start in starts:
+                messages.clear()
+                runs.append(_one(mujoco, model, tree, step, backend == "c", start, duration,
+                                 rate, latency, substeps, geoms_of, pvec, params or {}, servo))
+                runs[-1].messages = list(messages)
+    finally:
+        mujoco.set_mju_user_warning(previous)
     return runs
 
 
@@ -424,7 +436,7 @@ def run_sim(tree, policy, starts: np.ndarray, duration: float, rate: float, late
             "start": i, "reached": reached, "final_errors": errors,
             "contact_free": not deep, "within_limits": within_limits(tree.robot, r.q[good]),
             "stable": r.unstable_at is None, "unstable_at_tick": r.unstable_at,
-            "mujoco_warnings": r.warnings,
+            "mujoco_warnings": r.warnings, "mujoco_messages": r.messages,
             "success": reached and not deep and r.unstable_at is None and
             within_limits(tree.robot, r.q[good]),
             "contacts": r.contacts,
