@@ -223,6 +223,9 @@ def test_cli_target_c(runner, tmp_path):
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["c"]["nq"] == 3 and "planar_reach_policy" in manifest["c"]["policy"]
     assert manifest["c"]["workspace"]["w"] >= 1
+    assert "planar_reach_step_state *s" in manifest["c"]["step"]
+    assert manifest["c"]["command_limits"] == {"velocity": [2.0, 2.0, 2.0],
+                                               "acceleration": [None] * 3, "jerk": [None] * 3}
 
 
 def test_cli_target_c_on_invalid_spec(runner, tmp_path):

@@ -248,6 +248,12 @@ def generate_c(policy) -> dict[str, str]:
         "potential": f"int {name}_potential(const double *q, const double *params, "
                      f"double *phi, {name}_workspace *ws)",
         "default_params": f"void {name}_default_params(double *params)",
+        "step_init": f"int {name}_step_init({name}_step_state *s, const double *qd_measured, "
+                     "double rate)",
+        "step": f"int {name}_step(const double *q, const double *params, {name}_step_state *s, "
+                f"double *cmd, {name}_workspace *ws)",
+        "command_limits": {k: [None if np.isinf(v) else float(v) for v in vals]
+                           for k, vals in policy.command_limits.items()},
         "nq": policy.dof, "nparams": policy.params.size, "nqdot": policy.dof,
         "workspace": {k: int(values[f"SZ_{k.upper()}"]) for k in ("arg", "res", "iw", "w")},
         "return_codes": {"0": "success", "1": "q or params not finite (qdot zeroed)",
