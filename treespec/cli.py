@@ -100,6 +100,11 @@ force_opt = click.option("--force", is_flag=True,
 no_learned_opt = click.option("--no-learned", is_flag=True,
                               help="the spec's hand-designed part only (its learned leaves "
                               "left out)")
+no_check_opt = click.option("--no-check-spec", "no_check", is_flag=True,
+                            help="use weights trained for other learned leaves or another "
+                            "tree above them")
+tolerance_opt = click.option("--tolerance", type=POSITIVE, default=0.02, show_default=True,
+                             help="goal distance for success (m)")
 
 
 def _files(values) -> list[Path]:
@@ -158,8 +163,7 @@ def info(spec: Path) -> None:
               help="casadi: serialized CasADi functions; c: C99 source, header and build files")
 @click.option("--weights", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="trained weights (treespec train) to bake into the policy")
-@click.option("--no-check-spec", "no_check", is_flag=True,
-              help="use weights trained for other learned leaves or another tree above them")
+@no_check_opt
 @force_opt
 @no_learned_opt
 @reports_errors
@@ -408,8 +412,7 @@ def _load_demos(tree, path: Path | None):
 @click.option("--frame", default=None, help="end-effector frame (default: the attractor's)")
 @click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
               required=True)
-@click.option("--no-check-spec", "no_check", is_flag=True,
-              help="use weights trained for other learned leaves or another tree above them")
+@no_check_opt
 @click.option("--explain", is_flag=True, help="also write explain.csv and explain.png: along "
               "the first rollout, each leaf's share of the root metric and each goal's distance")
 @force_opt
@@ -458,14 +461,12 @@ def rollout_cmd(spec, weights, q0, duration, dt, method, params, demos, frame, o
 @click.option("--no-rate-limit", "no_limit", is_flag=True,
               help="the policy's command as it is (Python backend)")
 @click.option("--param", "params", multiple=True, help="NAME=V1,V2,... (repeatable)")
-@click.option("--tolerance", type=POSITIVE, default=0.02, show_default=True,
-              help="goal distance for success (m)")
+@tolerance_opt
 @click.option("--no-frames", "no_frames", is_flag=True,
               help="skip frames.png and motion.gif (the first start, rendered offscreen)")
 @click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
               required=True)
-@click.option("--no-check-spec", "no_check", is_flag=True,
-              help="use weights trained for other learned leaves or another tree above them")
+@no_check_opt
 @force_opt
 @no_learned_opt
 @reports_errors
@@ -520,12 +521,10 @@ def sim_cmd(spec, weights, starts, duration, rate, latency, backend, no_limit, p
               help="novel starts for the success rate: 'q1,...' or a .npy/.csv file")
 @click.option("--duration", type=POSITIVE, default=10.0, show_default=True, help="seconds")
 @click.option("--dt", type=POSITIVE, default=0.01, show_default=True, help="step (s)")
-@click.option("--tolerance", type=POSITIVE, default=0.02, show_default=True,
-              help="goal distance for success (m)")
+@tolerance_opt
 @click.option("-o", "--output", "out", type=click.Path(file_okay=False, path_type=Path),
               required=True)
-@click.option("--no-check-spec", "no_check", is_flag=True,
-              help="use weights trained for other learned leaves or another tree above them")
+@no_check_opt
 @force_opt
 @no_learned_opt
 @reports_errors
