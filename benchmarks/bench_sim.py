@@ -39,7 +39,13 @@ def main() -> None:
     from treespec.apps.metrics import success_from
     from treespec.apps.rollout import rollout
     from treespec.apps.scene import CollisionChecker
-    from treespec.apps.sim import PENETRATION, mujoco_penetrations, simulate, violations
+    from treespec.apps.sim import (
+        PENETRATION,
+        mujoco_penetrations,
+        run_metrics,
+        simulate,
+        violations,
+    )
     from treespec.apps.tasks import TOLERANCE, novel_starts
     from treespec.tree import hand_designed
 
@@ -76,26 +82,16 @@ def main() -> None:
                     backend = "c" if limited else "python"
                     runs = simulate(t, policy, starts, args.duration, 1000.0, latency, backend,
                                     limited)
-                    ok, bad, first, ticks, track, torque, secs = 0, 0, 0, 0, 0.0, 0.0, \
-                        {"physics": 0.0, "policy": 0.0, "loop": 0.0}
-                    effort = np.array([12.0 if i >= 4 else 87.0 for i in range(7)])
-                    for r in runs:
-                        from treespec.apps.metrics import goal_errors, within_limits
-
-                        errors = goal_errors(policy, t, r.q[-1])
-                        deep = any(c["with"] == "scene" and c["depth"] > PENETRATION
-                                   for c in r.contacts)
-                        ok += (all(e <= TOLERANCE for e in errors.values()) and not deep and
-                               r.unstable_at is None and within_limits(t.robot, r.q))
-                        v = violations(r.qd_cmd, policy.command_limits, 1000.0)
-                        bad += max(v.values())
-                        first += int(max(violations(r.qd_cmd[:1], policy.command_limits,
-                                                    1000.0).values()) > 0)
-                        ticks += len(r.t)
-                        track = max(track, float(np.nanmax(np.abs(r.qd - r.qd_cmd))))
-                        torque = max(torque, float(np.nanmax(np.abs(r.tau) / effort)))
-                        for k in secs:
-                            secs[k] += r.seconds[k]
+                    judged = [run_metrics(t, policy, r, 1000.0, TOLERANCE) for r in runs]
+                    ok = sum(m["success"] for m in judged)
+                    bad = sum(max(m["violations"].values()) for m in judged)
+                    first = sum(int(max(violations(r.qd_cmd[:1], policy.command_limits,
+                                                   1000.0).values()) > 0) for r in runs)
+                    ticks = sum(len(r.t) for r in runs)
+                    track = max(m["tracking_error"] for m in judged)
+                    torque = max(m["peak_torque_fraction"] for m in judged)
+                    secs = {k: sum(r.seconds[k] for r in runs)
+                            for k in ("physics", "policy", "loop")}
                     total = sum(secs.values())
                     rows.append((name, label, latency, limited, kin_rate, ok / len(runs),
                                  1000.0 * bad / ticks, first, track, torque,

@@ -106,9 +106,7 @@ def build_mjcf(tree, pvec: np.ndarray) -> tuple[str, dict[str, list[str]]]:
     model = robot.model
     by_joint: dict[int, list[tuple[str, np.ndarray, np.ndarray, Any]]] = {}
     # a URDF without collision geometry gives bodies without geoms
-    has_geometry = len(robot.collision_model("treespec sim").geometryObjects) > 0
-    collision = link_pieces(robot) if has_geometry else {}
-    for link, pieces in collision.items():
+    for link, pieces in link_pieces(robot, allow_empty=True).items():
         frame = model.frames[model.getFrameId(link)]
         for k, piece in enumerate(pieces):
             by_joint.setdefault(frame.parentJoint, []).append(
@@ -130,7 +128,7 @@ def build_mjcf(tree, pvec: np.ndarray) -> tuple[str, dict[str, list[str]]]:
             geoms_of.setdefault(gname.rsplit("_", 1)[0], []).append(gname)
         return out
 
-    def body(jid: int, depth: int) -> str:
+    def body(jid: int) -> str:
         j = joints[jid]
         X = model.jointPlacements[jid]
         inertia = model.inertias[jid]
@@ -153,19 +151,17 @@ def build_mjcf(tree, pvec: np.ndarray) -> tuple[str, dict[str, list[str]]]:
                  f'<joint name="{j.name}" type="{kind}" axis="{_fmt(j.axis)}" '
                  f'limited="{str(limited).lower()}"{rng} actuatorgravcomp="true"{total}/>',
                  *geoms(jid)]
-        inner += [body(k, depth + 1) for k in range(1, model.njoints)
-                  if model.parents[k] == jid]
-        kind_act = "velocity" if j.index is not None else "position"
-        actuators.append(f'<{kind_act} name="servo_{j.name}" joint="{j.name}" kv="1"'
-                         f'{" kp=" + chr(34) + "1" + chr(34) if kind_act == "position" else ""}'
-                         f'{force}/>')
+        inner += [body(k) for k in range(1, model.njoints) if model.parents[k] == jid]
+        # gains are set per start (_one); a held joint's servo is on position
+        servo = "velocity" if j.index is not None else 'position kp="1"'
+        actuators.append(f'<{servo} name="servo_{j.name}" joint="{j.name}" kv="1"{force}/>')
         return (f'<body name="body_{j.name}" pos="{_fmt(X.translation)}" '
                 f'quat="{_fmt(_quat(X.rotation))}" gravcomp="1">' + "".join(inner) + "</body>")
 
     world = ['<light pos="0 0 3" dir="0 0 -1" directional="true"/>',
              '<geom name="floor" type="plane" size="2 2 0.01" contype="0" conaffinity="0" '
              'rgba="0.9 0.9 0.9 1"/>']  # seen in the frames, touched by nothing
-    world += geoms(0) + [body(k, 0) for k in range(1, model.njoints) if model.parents[k] == 0]
+    world += geoms(0) + [body(k) for k in range(1, model.njoints) if model.parents[k] == 0]
     world += [_obj_geom(n, o, pvec) for n, o in tree.scene.items()]
     xml = (f'<mujoco model="{tree.name}"><compiler angle="radian"/>'
            f'<option timestep="{TIMESTEP!r}" integrator="implicitfast"/>'
@@ -225,6 +221,36 @@ class CStep:
         self.p[:len(pvec)] = pvec
         self.status = self._step(*self._args)
         return self.out
+
+
+class _Joints:
+    """Where treespec's joints sit in the sim's MuJoCo model: ``qadr``/``vadr`` of the
+    active ones in q's order, and of each joint the spec does not move (locked, or a
+    mimic following another) with its Joint; :meth:`set_q` poses them all for a q."""
+
+    def __init__(self, model, robot):
+        def adr(j):
+            jid = model.joint(j.name).id
+            return int(model.jnt_qposadr[jid]), int(model.jnt_dofadr[jid])
+
+        active = sorted((j for j in robot.joints if j.index is not None), key=lambda j: j.index)
+        self.active = active
+        self.qadr = np.array([adr(j)[0] for j in active], int)
+        self.vadr = np.array([adr(j)[1] for j in active], int)
+        self.held = [(*adr(j), j) for j in robot.joints if j.index is None]
+
+    def set_q(self, qpos: np.ndarray, q: np.ndarray) -> None:
+        qpos[self.qadr] = q
+        for a, _, j in self.held:
+            qpos[a] = j.locked_value if j.follows is None else \
+                j.multiplier * q[j.follows] + j.offset
+
+
+def effort_limits(robot) -> np.ndarray:
+    """The URDF's effort limit of each active joint in q's order (inf where it gives 0)."""
+    active = sorted((j for j in robot.joints if j.index is not None), key=lambda j: j.index)
+    e = np.array([robot.model.effortLimit[robot.model.joints[j.pin_id].idx_v] for j in active])
+    return np.where(e > 0, e, np.inf)
 
 
 @dataclass
@@ -299,30 +325,21 @@ def simulate(tree, policy, starts: np.ndarray, duration: float, rate: float = 10
 def _one(mujoco, model, tree, step, c_backend, start, duration, rate, latency, substeps,
          geoms_of, pvec, params, servo):
     data = mujoco.MjData(model)
-    robot = tree.robot
-    order = sorted((j for j in robot.joints if j.index is not None), key=lambda j: j.index)
-    held = [j for j in robot.joints if j.index is None]
-    jid = {j.name: model.joint(j.name).id for j in robot.joints}
-    qadr = np.array([model.jnt_qposadr[jid[j.name]] for j in order])
-    vadr = np.array([model.jnt_dofadr[jid[j.name]] for j in order])
-    act = np.array([model.actuator(f"servo_{j.name}").id for j in order])
-    data.qpos[qadr] = start
-    for j in held:
-        data.qpos[model.jnt_qposadr[jid[j.name]]] = j.locked_value if j.follows is None \
-            else j.multiplier * start[j.follows] + j.offset
+    joints = _Joints(model, tree.robot)
+    qadr, vadr = joints.qadr, joints.vadr
+    act = np.array([model.actuator(f"servo_{j.name}").id for j in joints.active])
+    joints.set_q(data.qpos, start)
     mujoco.mj_forward(model, data)
     M = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, M)
-    for j in robot.joints:  # gains scaled by the joint's inertia at the start
-        i, m = model.actuator(f"servo_{j.name}").id, M[model.jnt_dofadr[jid[j.name]]] \
-            [model.jnt_dofadr[jid[j.name]]]
-        if j.index is not None:
-            model.actuator_gainprm[i, 0] = servo * m
-            model.actuator_biasprm[i, 2] = -servo * m
-        else:
-            model.actuator_gainprm[i, 0] = KP * m
-            model.actuator_biasprm[i, 1:3] = (-KP * m, -KD * m)
-            data.ctrl[i] = data.qpos[model.jnt_qposadr[jid[j.name]]]
+    for i, v in zip(act, vadr, strict=True):  # gains scaled by the inertia at the start
+        model.actuator_gainprm[i, 0] = servo * M[v, v]
+        model.actuator_biasprm[i, 2] = -servo * M[v, v]
+    for a, v, j in joints.held:
+        i = model.actuator(f"servo_{j.name}").id
+        model.actuator_gainprm[i, 0] = KP * M[v, v]
+        model.actuator_biasprm[i, 1:3] = (-KP * M[v, v], -KD * M[v, v])
+        data.ctrl[i] = data.qpos[a]
     step.reset(np.zeros(len(qadr)))
     n = int(round(duration * rate))
     dof = len(qadr)
@@ -402,6 +419,36 @@ def violations(cmds: np.ndarray, limits: dict, rate: float, v0=None,
     return out
 
 
+def run_metrics(tree, policy, r: SimRun, rate: float, tolerance: float,
+                params: dict | None = None) -> dict[str, Any]:
+    """One run judged: success as ``evaluate`` judges it (goals within ``tolerance`` at
+    the end, the joint limits kept) but with MuJoCo's contacts (robot against the scene
+    deeper than PENETRATION) and a stable run; the command-limit violations recomputed
+    from the logged commands; the worst velocity tracking error; the peak torque as a
+    fraction of the effort limit; the time split and the real-time factor."""
+    from .metrics import goal_errors, within_limits
+
+    good = slice(0, r.unstable_at + 1 if r.unstable_at is not None else len(r.t))
+    errors = goal_errors(policy, tree, r.q[good][-1], **(params or {}))
+    deep = [c for c in r.contacts if c["with"] == "scene" and c["depth"] > PENETRATION]
+    reached = bool(errors) and all(e <= tolerance for e in errors.values())
+    kept = within_limits(tree.robot, r.q[good])
+    return {
+        "reached": reached, "final_errors": errors, "contact_free": not deep,
+        "within_limits": kept, "stable": r.unstable_at is None,
+        "unstable_at_tick": r.unstable_at, "mujoco_warnings": r.warnings,
+        "mujoco_messages": r.messages,
+        "success": reached and not deep and r.unstable_at is None and kept,
+        "contacts": r.contacts,
+        "violations": violations(r.qd_cmd[good], policy.command_limits, rate),
+        "tracking_error": float(np.abs(r.qd[good] - r.qd_cmd[good]).max()),
+        "peak_torque_fraction": float((np.abs(r.tau[good]) /
+                                       effort_limits(tree.robot)).max()),
+        "seconds": r.seconds,
+        "real_time_factor": float(len(r.t) / rate / max(sum(r.seconds.values()), 1e-12)),
+    }
+
+
 def run_sim(tree, policy, starts: np.ndarray, duration: float, rate: float, latency: int,
             backend: str, limited: bool, params: dict, out: Path, tolerance: float,
             force: bool = False, inputs=(), frames: bool = True) -> dict:
@@ -414,39 +461,14 @@ def run_sim(tree, policy, starts: np.ndarray, duration: float, rate: float, late
     import json
 
     from ..files import OutputFolder
-    from .metrics import goal_errors, within_limits
 
     pvec = tree.params.pack(params) if params else tree.params.defaults
     wall = time.perf_counter()
     runs = simulate(tree, policy, starts, duration, rate, latency, backend, limited, pvec,
                     params)
     wall = time.perf_counter() - wall
-    limits = policy.command_limits
-    effort = np.array([tree.robot.model.effortLimit[tree.robot.model.joints[j.pin_id].idx_v]
-                       for j in sorted((j for j in tree.robot.joints if j.index is not None),
-                                       key=lambda j: j.index)])
-    rows: list[dict[str, Any]] = []
-    for i, r in enumerate(runs):
-        good = slice(0, r.unstable_at + 1 if r.unstable_at is not None else len(r.t))
-        q_end = r.q[good][-1]
-        errors = goal_errors(policy, tree, q_end, **params)
-        deep = [c for c in r.contacts if c["with"] == "scene" and c["depth"] > PENETRATION]
-        reached = bool(errors) and all(e <= tolerance for e in errors.values())
-        rows.append({
-            "start": i, "reached": reached, "final_errors": errors,
-            "contact_free": not deep, "within_limits": within_limits(tree.robot, r.q[good]),
-            "stable": r.unstable_at is None, "unstable_at_tick": r.unstable_at,
-            "mujoco_warnings": r.warnings, "mujoco_messages": r.messages,
-            "success": reached and not deep and r.unstable_at is None and
-            within_limits(tree.robot, r.q[good]),
-            "contacts": r.contacts,
-            "violations": violations(r.qd_cmd[good], limits, rate),
-            "tracking_error": float(np.abs(r.qd[good] - r.qd_cmd[good]).max()),
-            "peak_torque_fraction": float((np.abs(r.tau[good]) /
-                                           np.where(effort > 0, effort, np.inf)).max()),
-            "seconds": r.seconds,
-            "real_time_factor": float(len(r.t) / rate / max(sum(r.seconds.values()), 1e-12)),
-        })
+    rows = [{"start": i, **run_metrics(tree, policy, r, rate, tolerance, params)}
+            for i, r in enumerate(runs)]
     ticks = sum(len(r.t) for r in runs)
     report: dict[str, Any] = {
         "rate": rate, "latency_ticks": latency, "backend": backend, "rate_limited": limited,
@@ -502,18 +524,11 @@ def render(tree, q: np.ndarray, rate: float, out: Path, pvec: np.ndarray,
     camera = mujoco.MjvCamera()
     camera.lookat[:] = (0.3, 0.0, 0.35)
     camera.distance, camera.azimuth, camera.elevation = 1.9, 135.0, -25.0
-    robot = tree.robot
-    order = sorted((j for j in robot.joints if j.index is not None), key=lambda j: j.index)
-    qadr = np.array([model.jnt_qposadr[model.joint(j.name).id] for j in order])
-    held = [(model.jnt_qposadr[model.joint(j.name).id], j) for j in robot.joints
-            if j.index is None]
+    joints = _Joints(model, tree.robot)
     good = q[np.isfinite(q).all(1)]
 
     def frame(row: np.ndarray) -> np.ndarray:
-        data.qpos[qadr] = row
-        for a, j in held:
-            data.qpos[a] = j.locked_value if j.follows is None else \
-                j.multiplier * row[j.follows] + j.offset
+        joints.set_q(data.qpos, row)
         mujoco.mj_forward(model, data)
         renderer.update_scene(data, camera)
         return renderer.render().copy()
@@ -548,17 +563,10 @@ def mujoco_penetrations(tree, Q: np.ndarray, pvec: np.ndarray | None = None) -> 
     data = mujoco.MjData(model)
     robot_geoms = {model.geom(g).id for gs in geoms_of.values() for g in gs}
     scene = {model.geom(f"scene_{n}").id for n in tree.scene}
-    robot = tree.robot
-    order = sorted((j for j in robot.joints if j.index is not None), key=lambda j: j.index)
-    qadr = np.array([model.jnt_qposadr[model.joint(j.name).id] for j in order])
-    held = [(model.jnt_qposadr[model.joint(j.name).id], j) for j in robot.joints
-            if j.index is None]
+    joints = _Joints(model, tree.robot)
     out = np.zeros(len(Q))
     for k, q in enumerate(np.atleast_2d(Q)):
-        data.qpos[qadr] = q
-        for a, j in held:
-            data.qpos[a] = j.locked_value if j.follows is None else \
-                j.multiplier * q[j.follows] + j.offset
+        joints.set_q(data.qpos, q)
         mujoco.mj_forward(model, data)
         n = data.ncon
         if n:

@@ -113,8 +113,9 @@ def _primitive_mesh(shape) -> tuple[np.ndarray, np.ndarray]:
                      "(meshes, boxes, spheres, cylinders and capsules are)")
 
 
-def link_pieces(robot) -> dict[str, list[Piece]]:
-    """Each link's collision geometry, in the link's own frame (the URDF's <collision>)."""
+def link_pieces(robot, allow_empty: bool = False) -> dict[str, list[Piece]]:
+    """Each link's collision geometry, in the link's own frame (the URDF's <collision>);
+    a URDF without any is an error unless ``allow_empty`` (then: no links)."""
     import coal
 
     geom = robot.collision_model("fitting spheres")
@@ -135,7 +136,7 @@ def link_pieces(robot) -> dict[str, list[Piece]]:
         T.setTranslation(in_link.translation)
         Vl = V @ in_link.rotation.T + in_link.translation
         out.setdefault(frame.name, []).append(Piece(Vl, F, shape, T))
-    if not out:
+    if not out and not allow_empty:
         raise RobotError(f"{robot.urdf_path}: the URDF has no collision geometry to fit "
                          "spheres to")
     return out
