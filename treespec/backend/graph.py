@@ -110,16 +110,12 @@ BOUND_MARGIN = 1e-12  # the bound's scale is this much smaller than the exact on
 # the rounding of the division never leaves a joint a few ulps above its limit
 
 
-def velocity_limits(tree: Tree) -> np.ndarray | None:
-    return getattr(tree.robot, "velocity", None)
-
-
 def resolve_function(tree: Tree) -> ca.Function:
     """SX (M_r, p_r) -> qd = (M_r + eps_r I)^-1 p_r, bounded (:func:`resolve`)."""
     d = tree.robot.dof
     M, p = ca.SX.sym("M", d, d), ca.SX.sym("p", d)
     return ca.Function(f"{tree.name}_resolve", [M, p],
-                       [resolve(M, p, tree.regularization, velocity_limits(tree))], SX_OPTS)
+                       [resolve(M, p, tree.regularization, tree.robot.velocity)], SX_OPTS)
 
 
 def forward(tree: Tree, q: Any, P: Any) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -192,7 +188,7 @@ def build_graph(tree: Tree, fixed_only: bool = False) -> Graph:
     p, M = pull_back(tree, {k: t[:2] for k, t in terms.items()}, J_edge, tree.nodes, sym)
     M_r, p_r = M["root"], p["root"]
     if sym is ca.SX:
-        qd = resolve(M_r, p_r, tree.regularization, velocity_limits(tree))
+        qd = resolve(M_r, p_r, tree.regularization, tree.robot.velocity)
     else:
         qd = resolve_function(tree)(M_r, p_r)
     phi = sum((t[2] for t in terms.values()), sym(0))

@@ -12,6 +12,7 @@ Each returns the mean over the batch.
 
 from __future__ import annotations
 
+from ..backend.graph import BOUND_MARGIN
 from ._torch import nn, torch
 from .data import TrainingData
 
@@ -63,7 +64,7 @@ def bound_velocity(qd: torch.Tensor, vmax) -> torch.Tensor:
     finite = torch.isfinite(v)
     if not bool(finite.any()):
         return qd
-    ratio = (qd[:, finite].abs() * ((1 + 1e-12) / v[finite])).amax(-1)  # graph.BOUND_MARGIN
+    ratio = (qd[:, finite].abs() * ((1 + BOUND_MARGIN) / v[finite])).amax(-1)
     return qd / torch.clamp(ratio, min=1.0)[:, None]
 
 

@@ -121,7 +121,6 @@ class PolicyStep:
             dict.fromkeys(("velocity", "acceleration", "jerk"), np.inf)
         self.limiter = RateLimiter(limits["velocity"], limits["acceleration"],
                                    limits["jerk"], rate, policy.dof)
-        self.limited = limited
         self.status = 0
 
     def reset(self, qd=None) -> None:
