@@ -142,16 +142,27 @@ def link_pieces(robot, allow_empty: bool = False) -> dict[str, list[Piece]]:
     return out
 
 
-def sample_surface(pieces: list[Piece], n: int, rng) -> np.ndarray:
-    """n points on the pieces' surfaces, uniformly by area."""
-    areas = np.concatenate([p.area() for p in pieces])
-    tris = np.concatenate([np.stack([p.V[p.F[:, k]] for k in range(3)], 1) for p in pieces])
+def _sample_triangles(tris: np.ndarray, areas: np.ndarray, n: int,
+                      rng) -> tuple[np.ndarray, np.ndarray]:
+    """n points on the triangles ``tris`` (m, 3, 3), uniformly by area, and the triangle
+    each lies on, (n, 3, 3)."""
     idx = rng.choice(len(areas), size=n, p=areas / areas.sum())
     u, v = rng.random(n), rng.random(n)
     flip = u + v > 1
     u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
     t = tris[idx]
-    return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0]), t
+
+
+def _triangles(piece: Piece) -> np.ndarray:
+    return np.stack([piece.V[piece.F[:, k]] for k in range(3)], 1)
+
+
+def sample_surface(pieces: list[Piece], n: int, rng) -> np.ndarray:
+    """n points on the pieces' surfaces, uniformly by area."""
+    areas = np.concatenate([p.area() for p in pieces])
+    tris = np.concatenate([_triangles(p) for p in pieces])
+    return _sample_triangles(tris, areas, n, rng)[0]
 
 
 RAYS = (np.array([0.5773, 0.5774, 0.5775]), np.array([-0.6, 0.7, -0.3873]),
@@ -366,13 +377,8 @@ def _surface_candidates(pieces: list[Piece], step: float, count: float,
                         max(total, 1e-300)))
         if not n or not area.sum():
             continue
-        tri = rng.choice(len(area), size=n, p=area / area.sum())
-        a, b, c = (piece.V[piece.F[tri, k]] for k in range(3))
-        u, v = rng.random(n), rng.random(n)
-        flip = u + v > 1
-        u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-        S = a + u[:, None] * (b - a) + v[:, None] * (c - a)
-        normal = np.cross(b - a, c - a)
+        S, t = _sample_triangles(_triangles(piece), area, n, rng)
+        normal = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
         normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
         under = np.concatenate([S + k * step * normal for k in (-2, -1, 1, 2)])
         under = under[_inside(piece, under)]
