@@ -272,9 +272,10 @@ class SimRun:
 def simulate(tree, policy, starts: np.ndarray, duration: float, rate: float = 1000.0,
              latency: int = 0, backend: str = "python", limited: bool = True,
              pvec: np.ndarray | None = None, params: dict | None = None,
-             servo: float = KV) -> list[SimRun]:
+             servo: float = KV, mjcf: tuple | None = None) -> list[SimRun]:
     """Run each start for ``duration`` seconds; one :class:`SimRun` per start. ``servo``
-    is the velocity loop's gain (1/s)."""
+    is the velocity loop's gain (1/s); ``mjcf`` the model's :func:`build_mjcf`, where
+    the caller has it."""
     mujoco = require_mujoco()
     if not (np.isfinite(rate) and rate > 0):
         raise TreespecError(f"--rate must be a positive number of ticks per second, not {rate}")
@@ -297,7 +298,7 @@ def simulate(tree, policy, starts: np.ndarray, duration: float, rate: float = 10
         raise TreespecError(f"start {i}: {tree.robot.joint_names[j]} = {starts[i, j]} is "
                             f"outside its limits [{lo[j]}, {hi[j]}] (degrees typed as "
                             "radians?)")
-    xml, geoms_of = build_mjcf(tree, pvec)
+    xml, geoms_of = mjcf or build_mjcf(tree, pvec)
     try:
         model = mujoco.MjModel.from_xml_string(xml)
     except Exception as exc:  # MuJoCo's own message says what it could not load
@@ -463,9 +464,10 @@ def run_sim(tree, policy, starts: np.ndarray, duration: float, rate: float, late
     from ..files import OutputFolder
 
     pvec = tree.params.pack(params) if params else tree.params.defaults
+    mjcf = build_mjcf(tree, pvec)  # the meshes read once, for the runs and the frames
     wall = time.perf_counter()
     runs = simulate(tree, policy, starts, duration, rate, latency, backend, limited, pvec,
-                    params)
+                    params, mjcf=mjcf)
     wall = time.perf_counter() - wall
     rows = [{"start": i, **run_metrics(tree, policy, r, rate, tolerance, params)}
             for i, r in enumerate(runs)]
@@ -490,7 +492,7 @@ def run_sim(tree, policy, starts: np.ndarray, duration: float, rate: float, late
         if frames:  # the first start's run
             try:
                 report["frames"] = [p.name for p in render(tree, runs[0].q, rate, staged,
-                                                           pvec)]
+                                                           pvec, mjcf=mjcf)]
             except TreespecError as exc:
                 report["frames_error"] = str(exc)
         (staged / "metrics.json").write_text(json.dumps(report, indent=2) + "\n")
@@ -502,7 +504,7 @@ GIF_FPS = 10
 
 
 def render(tree, q: np.ndarray, rate: float, out: Path, pvec: np.ndarray,
-           size: tuple[int, int] = (320, 240)) -> list[Path]:
+           size: tuple[int, int] = (320, 240), mjcf: tuple | None = None) -> list[Path]:
     """``frames.png`` (a contact sheet of FRAMES moments) and ``motion.gif`` (GIF_FPS
     frames a second of simulated time) of one run's joint path ``q`` (ticks, dof), drawn
     by MuJoCo's offscreen renderer on the model the run used. Raises TreespecError where
@@ -512,7 +514,7 @@ def render(tree, q: np.ndarray, rate: float, out: Path, pvec: np.ndarray,
         from PIL import Image
     except ImportError:
         raise TreespecError("frames need Pillow (pip install pillow)") from None
-    xml, _ = build_mjcf(tree, pvec)
+    xml, _ = mjcf or build_mjcf(tree, pvec)
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)
     try:
